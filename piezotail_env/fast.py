@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 from pathlib import Path
 
@@ -41,8 +42,31 @@ from piezotail_env.uvlm.kernels import influence_matrix
 __all__ = ["FastOperators", "FastCoupledSolver", "build_operators", "operator_cache_key", "simulate_fast"]
 
 #: Bump when the operators' definition changes: invalidates every on-disk cache file.
-OPERATOR_FORMAT = 1
-_SCALARS = ("speed", "rho", "dt", "nx", "ny", "n_panels", "n_dof", "capacity", "n_half")
+OPERATOR_FORMAT = 2
+_SCALARS = ("speed", "rho", "dt", "nx", "ny", "n_panels", "n_dof", "capacity", "n_half", "wake_lumping",
+            "n_groups")
+
+#: Default wake lumping (docs/fast.md, "Wake lumping"): a group of wake rows may be as long as this
+#: fraction of its distance from the last collocation point. 0 keeps every row exact.
+DEFAULT_WAKE_LUMPING = 0.2
+
+
+def wake_groups(capacity: int, row_m: float, offset_m: float, lumping: float) -> np.ndarray:
+    """Start ages of the wake-row groups (n_groups + 1,), the last entry = ``capacity``.
+
+    A group starting at age m (distance d = offset + m * row from the last collocation point) holds
+    max(1, floor(lumping * d / row)) rows: rows are exact near the trailing edge and grouped
+    geometrically further away (the group's relative length is at most ``lumping``).
+    """
+    if not (0.0 <= lumping <= 1.0):
+        raise ValueError(f"wake_lumping must be in [0, 1], got {lumping!r}")
+    starts = [0]
+    m = 0
+    while m < capacity:
+        size = max(1, int(math.floor(lumping * (offset_m + m * row_m) / row_m)))
+        m = min(capacity, m + size)
+        starts.append(m)
+    return np.array(starts, dtype=np.int64)
 
 
 class FastOperators:
@@ -52,12 +76,21 @@ class FastOperators:
     :ivar g_theta, g_thetad: (K,) Gamma per unit theta and theta_dot (A0^-1 of -U and -x_col).
     :ivar z_q, z_v: (K, n) Gamma per unit q and q_dot.
     :ivar wake_op: (cap, ny, 2K) per wake ring (age m, span j): [A0^-1 W ; V_z at the legs].
+    :ivar group_start: (n_groups + 1,) start ages of the lumped wake groups (:func:`wake_groups`).
+    :ivar group_centre: (n_groups,) mean age of each group.
+    :ivar wake_a, wake_b: (n_groups, ny, 2K) least-squares linear fit of ``wake_op`` over each group's
+        ages, W_m ~ A_g + B_g (m - centre_g); the wake term is sum_g A_g S0_g + B_g S1_g with
+        S0 = sum Gamma_m, S1 = sum Gamma_m (m - centre) (exact for every wake whose rows' operators vary
+        linearly within a group; lumping = 0 is the exact frozen-wake model).
     :ivar vb: (K, K) Z velocity at the spanwise legs of lines 0..Nx-1 per unit ring Gamma.
     :ivar p_gen: (n, K) generalized force per unit Gamma^{n+1} (BDF2 3/(2dt) part included).
     :ivar q_hist: (n, K) generalized force per unit (-4 Gamma^n + Gamma^{n-1}).
     """
 
-    def __init__(self, cfg: TailConfig, dt: float, uvlm_options: dict | None = None) -> None:
+    def __init__(
+        self, cfg: TailConfig, dt: float, uvlm_options: dict | None = None,
+        wake_lumping: float = DEFAULT_WAKE_LUMPING,
+    ) -> None:  # fmt: skip
         from piezotail_env.uvlm import UVLMSolver
 
         opts = dict(uvlm_options or {})
@@ -100,14 +133,32 @@ class FastOperators:
         self.vb = vb
         aw = self.ainv @ w_col
         self.wake_op = np.ascontiguousarray(np.concatenate([aw, vw], axis=0).T.reshape(cap, ny, 2 * k))
-        # half-span operator of the kernel: the lattice, the pitch and hence Gamma and the wake are
+        # wake lumping: groups of rows far from the plate share a linear fit of their operators
+        self.wake_lumping = float(wake_lumping)
+        starts = wake_groups(cap, h, float(st.x_vert[nx] - st.x_col[nx - 1]), self.wake_lumping)
+        ng = len(starts) - 1
+        self.n_groups = ng
+        self.group_start = starts
+        centre = np.zeros(ng)
+        wa = np.zeros((ng, ny, 2 * k))
+        wb = np.zeros((ng, ny, 2 * k))
+        for g in range(ng):
+            ages = np.arange(starts[g], starts[g + 1])
+            centre[g] = ages.mean()
+            rel = ages - centre[g]
+            blk = self.wake_op[starts[g] : starts[g + 1]]
+            wa[g] = blk.mean(axis=0)
+            den = float(rel @ rel)
+            if den > 0.0:
+                wb[g] = np.tensordot(rel, blk, axes=(0, 0)) / den
+        self.group_centre = centre
+        self.wake_a, self.wake_b = wa, wb
+        # half-span operators of the kernel: the lattice, the pitch and hence Gamma and the wake are
         # symmetric in y, so columns j and ny-1-j are folded and only rows j < nyh kept
         nyh = (ny + 1) // 2
-        full = self.wake_op.reshape(cap, ny, 2, nx, ny)
-        folded = full[:, :nyh].copy()
-        folded[:, : ny // 2] += full[:, ny - 1 : ny - 1 - ny // 2 : -1]
         self.n_half = nyh
-        self.wake_half = np.ascontiguousarray(folded[..., :nyh].reshape(cap, nyh, 2 * nx * nyh))
+        self.wake_half_a = _fold_half(wa, nx, ny)
+        self.wake_half_b = _fold_half(wb, nx, ny)
         # right-hand side pieces (see module docstring; signs checked against UVLMSolver.rhs)
         x_col = np.repeat(st.x_col, ny)
         self.g_theta = self.ainv @ (-speed * np.ones(k))
@@ -150,14 +201,26 @@ class FastOperators:
             setattr(self, name, np.ascontiguousarray(getattr(self, name)))
 
 
-def operator_cache_key(cfg: TailConfig, dt: float, uvlm_options: dict | None = None) -> str:
+def _fold_half(op: np.ndarray, nx: int, ny: int) -> np.ndarray:
+    """(rows, ny, 2K) -> (rows, nyh, 2 nx nyh): mirror columns summed, only rows j < nyh kept."""
+    rows = op.shape[0]
+    nyh = (ny + 1) // 2
+    full = op.reshape(rows, ny, 2, nx, ny)
+    folded = full[:, :nyh].copy()
+    folded[:, : ny // 2] += full[:, ny - 1 : ny - 1 - ny // 2 : -1]
+    return np.ascontiguousarray(folded[..., :nyh].reshape(rows, nyh, 2 * nx * nyh))
+
+
+def operator_cache_key(
+    cfg: TailConfig, dt: float, uvlm_options: dict | None = None, wake_lumping: float = DEFAULT_WAKE_LUMPING
+) -> str:
     """SHA-256 of everything the operators depend on: configuration, dt (exact bits), lattice
-    options, operator format and package version."""
+    options, wake lumping, operator format and package version."""
     from piezotail_env import __version__
 
     payload = json.dumps(
         {"cfg": cfg.to_dict(), "dt": float(dt).hex(), "opts": sorted((uvlm_options or {}).items()),
-         "format": OPERATOR_FORMAT, "version": __version__},
+         "lumping": float(wake_lumping).hex(), "format": OPERATOR_FORMAT, "version": __version__},
         sort_keys=True, default=repr,
     )  # fmt: skip
     return hashlib.sha256(payload.encode()).hexdigest()
@@ -174,7 +237,8 @@ def _arrays_digest(arrays: dict) -> str:
 
 
 def build_operators(
-    cfg: TailConfig, dt: float, uvlm_options: dict | None = None, cache_dir: str | Path | None = None
+    cfg: TailConfig, dt: float, uvlm_options: dict | None = None, cache_dir: str | Path | None = None,
+    wake_lumping: float = DEFAULT_WAKE_LUMPING,
 ) -> FastOperators:
     """The :class:`FastOperators` of (cfg, dt), optionally through an on-disk cache.
 
@@ -184,8 +248,8 @@ def build_operators(
     never used. Loaded operators have ``stations = None`` (not needed by the solver).
     """
     if cache_dir is None:
-        return FastOperators(cfg, dt, uvlm_options)
-    key = operator_cache_key(cfg, dt, uvlm_options)
+        return FastOperators(cfg, dt, uvlm_options, wake_lumping)
+    key = operator_cache_key(cfg, dt, uvlm_options, wake_lumping)
     path = Path(cache_dir) / f"fast-{key}.npz"
     if path.exists():
         try:
@@ -202,7 +266,7 @@ def build_operators(
                 return ops
         except Exception:  # noqa: BLE001 - any unreadable file is rebuilt
             pass
-    ops = FastOperators(cfg, dt, uvlm_options)
+    ops = FastOperators(cfg, dt, uvlm_options, wake_lumping)
     arrays = {k: v for k, v in vars(ops).items() if isinstance(v, np.ndarray)}
     meta = {"key": key, "digest": _arrays_digest(arrays), "scalars": {k: getattr(ops, k) for k in _SCALARS}}
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -220,6 +284,7 @@ class FastCoupledSolver:
         ``core_radius``, ``shed_offset``, ``tip_inset``); other options must keep their defaults.
     :param operators: prebuilt :class:`FastOperators` (shared between solvers of one (cfg, dt)).
     :param cache_dir: on-disk operator cache folder (:func:`build_operators`); None = no cache.
+    :param wake_lumping: wake-row grouping (:data:`DEFAULT_WAKE_LUMPING`; 0 = every row exact).
     """
 
     fluid = "fast"
@@ -232,12 +297,14 @@ class FastCoupledSolver:
         uvlm_options: dict | None = None,
         operators: FastOperators | None = None,
         cache_dir: str | Path | None = None,
+        wake_lumping: float = DEFAULT_WAKE_LUMPING,
     ) -> None:
         self.config = config
         self.beam = build_beam(config)
         self.dt = float(dt)
         if operators is None:
-            operators = build_operators(config, self.dt, uvlm_options, cache_dir=cache_dir)
+            operators = build_operators(config, self.dt, uvlm_options, cache_dir=cache_dir,
+                                        wake_lumping=wake_lumping)  # fmt: skip
         self.ops = operators
         if abs(self.ops.dt - self.dt) > 1e-15 * self.dt:
             raise ValueError("operators were built for another dt")
@@ -284,11 +351,15 @@ class FastCoupledSolver:
         return StepRecord(self.state, torque)
 
     def _wake_term(self) -> np.ndarray:
-        """[A0^-1 W gamma_w ; V_z(legs) of the wake] (2K,), newest ring first."""
+        """[A0^-1 W gamma_w ; V_z(legs) of the wake] (2K,) from the lumped groups (newest first)."""
         ops = self.ops
         cap = ops.capacity
         slots = (self.head[0] - np.arange(cap) + cap) % cap
-        return np.einsum("mj,mjr->r", self.gw[slots], ops.wake_op)
+        g = self.gw[slots]
+        rel = np.arange(cap) - np.repeat(ops.group_centre, np.diff(ops.group_start))
+        s0 = np.add.reduceat(g, ops.group_start[:-1], axis=0)
+        s1 = np.add.reduceat(g * rel[:, None], ops.group_start[:-1], axis=0)
+        return np.einsum("gj,gjr->r", s0, ops.wake_a) + np.einsum("gj,gjr->r", s1, ops.wake_b)
 
     def step(self, theta1: float, theta_dot1: float, theta_ddot1: float) -> StepRecord:
         """Advance to t + dt under the root pitch (theta, theta_t, theta_tt) at the new level."""
@@ -396,7 +467,8 @@ class FastCoupledSolver:
             self.dt, integ.has_circuit, float(integ.theta_c), float(integ.eta1), float(integ.eta2),
             self._s0, kg, self._c_tot, self._k_tot0, fth, bvec,
             self._pz_theta, self._pz_thetad, ops.p_gen, ops.q_hist,
-            ops.g_theta, ops.g_thetad, ops.z_q, ops.z_v, ops.wake_half,
+            ops.g_theta, ops.g_thetad, ops.z_q, ops.z_v,
+            ops.group_start, ops.group_centre, ops.wake_half_a, ops.wake_half_b,
             ops.vb, ops.span_len, ops.x_span, ops.n_span, ops.area, ops.x_load, ops.n_load, ops.dn_load,
             ops.rho, ops.speed, float(beam.rotary_inertia),
             q, v, a, volt, g0, g1, self.gw, self.head,

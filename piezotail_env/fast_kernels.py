@@ -58,7 +58,8 @@ def run_interval(
     s0, k_g, c_tot, k_tot0, f_theta, bvec,  # Newmark: S0, K_G, C + C_e + C_a, K_E + K_a, f_theta, B
     pz_theta, pz_thetad, pz_wake, q_hist,  # generalized force: P g_theta, P g_thetad, P (n x K), Q
     g_theta, g_thetad, z_q, z_v,           # Gamma = g_theta th + g_thetad thd - gW + Zq q + Zv v
-    wake_half,                             # (cap, nyh, 2Kh): [A0^-1 W ; Vw], half span, folded
+    g_start, g_centre,                     # wake groups: start ages (ng+1,), mean ages (ng,)
+    wake_a, wake_b,                        # (ng, nyh, 2Kh): [A0^-1 W ; Vw] fit per group, half span
     vb, span_len, x_span, n_span, area, x_load, n_load, dn_load,  # load operators
     rho, speed, rot_inertia,
     q, v, a, volt,                         # beam state (in/out), volt (1,)
@@ -86,18 +87,29 @@ def run_interval(
         thd = theta_dot[st]
         thdd = theta_ddot[st]
         # wake part of [Gamma ; V_z(legs)] on the half span (the problem is symmetric in y:
-        # wake_half has the mirror columns folded in and only the rows j < nyh), then mirrored
-        nyh = wake_half.shape[1]
-        two_kh = wake_half.shape[2]
+        # wake_a, wake_b have the mirror columns folded in and only the rows j < nyh), then mirrored
+        nyh = wake_a.shape[1]
+        two_kh = wake_a.shape[2]
         for r in range(two_kh):
             w_wkh[r] = 0.0
         hd = head[0]
-        for m in range(cap):
-            slot = (hd - m + cap) % cap
+        for g in range(wake_a.shape[0]):
+            m0 = g_start[g]
+            m1 = g_start[g + 1]
+            mc = g_centre[g]
             for j in range(nyh):
-                gm = gw[slot, j]
-                for r in range(two_kh):
-                    w_wkh[r] += gm * wake_half[m, j, r]
+                sum0 = 0.0
+                sum1 = 0.0
+                for m in range(m0, m1):
+                    gm = gw[(hd - m + cap) % cap, j]
+                    sum0 += gm
+                    sum1 += gm * (m - mc)
+                if m1 - m0 == 1:
+                    for r in range(two_kh):
+                        w_wkh[r] += sum0 * wake_a[g, j, r]
+                else:
+                    for r in range(two_kh):
+                        w_wkh[r] += sum0 * wake_a[g, j, r] + sum1 * wake_b[g, j, r]
         kh = two_kh // 2
         for i in range(nx):
             for j in range(ny):

@@ -148,18 +148,34 @@ class PitchController:
         return self.phase0 + 2.0 * math.pi * (self.f0 * dt + (self.f1 - self.f0) * self.t_tr * integ)
 
     def time_to_phase(self, t: float, phase_target: float) -> float:
-        """Earliest time >= t at which phi reaches ``phase_target`` (phi is increasing)."""
-        lo, hi = float(t), float(t)
-        step = 0.25 / max(min(self.f0, self.f1), 1e-9)
-        while self.phase(hi) < phase_target:
-            lo, hi = hi, hi + step
-        for _ in range(80):
-            mid = 0.5 * (lo + hi)
-            if self.phase(mid) < phase_target:
-                lo = mid
+        """Earliest time >= t at which phi reaches ``phase_target`` (phi is increasing).
+
+        Closed form after the transition (phi linear there); inside it, Newton on phi (phi_t = 2 pi f
+        > 0) safeguarded by bisection, to 1e-14 of the period.
+        """
+        t = float(t)
+        if float(self.phase(t)) >= phase_target:
+            return t
+        t_end = self.t0 + self.t_tr
+        if self.t_tr <= 0.0 or t >= t_end or float(self.phase(t_end)) <= phase_target:
+            start = max(t, t_end) if self.t_tr > 0.0 else t
+            return start + (phase_target - float(self.phase(start))) / (2.0 * math.pi * self.f1)
+        lo, hi = t, t_end  # phi(lo) < target < phi(hi)
+        x = lo
+        tol = 1e-12 / max(self.f0, self.f1)
+        for _ in range(100):
+            err = float(self.phase(x)) - phase_target
+            if err < 0.0:
+                lo = x
             else:
-                hi = mid
-        return hi
+                hi = x
+            x_new = x - err / (2.0 * math.pi * float(self.frequency(x)))
+            if not (lo <= x_new <= hi):
+                x_new = 0.5 * (lo + hi)
+            if abs(x_new - x) <= tol:
+                return x_new
+            x = x_new
+        return x
 
     def evaluate(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(theta, theta_t, theta_tt) at times t (rad, rad/s, rad/s^2)."""

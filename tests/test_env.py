@@ -103,9 +103,10 @@ def test_gymnasium_async_vector_env():
         envs.close()
 
 
-def test_constant_command_reproduces_simulate():
+@pytest.mark.parametrize("fidelity", ["fast", "reference"])
+def test_constant_command_reproduces_simulate(fidelity):
     """The env adds no physics: a held command gives simulate()'s cycle means (same dt and tail)."""
-    env = make(spin_up_cycles=6.0, transition_cycles=0.0)
+    env = make(spin_up_cycles=6.0, transition_cycles=0.0, fidelity=fidelity)
     amp, f, r = 8.0, 6.5, 2e4
     action = env.command_to_action(amp, f, r)
     assert env.action_to_command(action) == pytest.approx((amp, f, r), rel=1e-6)
@@ -114,7 +115,8 @@ def test_constant_command_reproduces_simulate():
         _, _, _, _, info = env.step(action)
     cfg = env.config
     dt = 1.0 / (env.frequency_range_hz[1] * env.steps_per_cycle)
-    s = pt.simulate(cfg, f, amp, r, cycles=10, fluid="uvlm", dt=dt, average_cycles=1).summary()
+    s = pt.simulate(cfg, f, amp, r, cycles=10, fluid="uvlm", dt=dt, average_cycles=1,
+                    fidelity=fidelity).summary()
     assert info["thrust_n"] == pytest.approx(s["thrust_n"], rel=2e-2)
     assert info["harvested_power_w"] == pytest.approx(s["harvested_power_w"], rel=2e-2)
     assert info["input_power_w"] == pytest.approx(s["input_power_w"], rel=2e-2)
@@ -164,15 +166,18 @@ def test_invalid_kwargs_raise_clear_errors(kwargs, name):
         make(**kwargs)
 
 
-def test_solver_failure_terminates_with_penalty_and_the_run_goes_on(monkeypatch):
-    env = make(failure_penalty=7.0)
+@pytest.mark.parametrize("fidelity", ["fast", "reference"])
+def test_solver_failure_terminates_with_penalty_and_the_run_goes_on(monkeypatch, fidelity):
+    env = make(failure_penalty=7.0, fidelity=fidelity)
     env.reset(seed=0)
     solver = env._solver  # noqa: SLF001
 
     def boom(*a, **k):
+        if fidelity == "fast":
+            raise FloatingPointError("overflow in the fast kernel")
         raise ConvergenceError(1, 0.0, solver.state, 1.0)
 
-    monkeypatch.setattr(solver, "step", boom)
+    monkeypatch.setattr(solver, "run" if fidelity == "fast" else "step", boom)
     obs, r, term, trunc, info = env.step(np.zeros(3, dtype=np.float32))
     assert term and not trunc and r == -7.0 and info["solver_failed"]
     assert env.observation_space.contains(obs)
@@ -183,7 +188,7 @@ def test_solver_failure_terminates_with_penalty_and_the_run_goes_on(monkeypatch)
 
 
 def test_spin_up_failure_does_not_raise():
-    env = make(config={**FAST["config"], "max_newton_iterations": 1})
+    env = make(config={**FAST["config"], "max_newton_iterations": 1}, fidelity="reference")
     with pytest.warns(UserWarning, match="spin-up"):
         obs, info = env.reset(seed=0)
     assert info["solver_failed"]
@@ -221,8 +226,9 @@ def test_rgb_array_render():
     assert env.metadata["render_fps"] >= 1
 
 
-def test_memory_stays_flat():
-    env = make(frequency_range_hz=(12.0, 13.0))  # short cycles: many steps in little time
+@pytest.mark.parametrize("fidelity", ["fast", "reference"])
+def test_memory_stays_flat(fidelity):
+    env = make(frequency_range_hz=(12.0, 13.0), fidelity=fidelity)  # short cycles: many steps quickly
     env.reset(seed=0)
     for _ in range(5):
         env.step(np.zeros(3, dtype=np.float32))
@@ -235,10 +241,11 @@ def test_memory_stays_flat():
     assert now - base < 200_000  # bytes: the wake ring buffer has a fixed size
 
 
-def test_switching_the_load_does_not_create_energy():
+@pytest.mark.parametrize("fidelity", ["fast", "reference"])
+def test_switching_the_load_does_not_create_energy(fidelity):
     """1e8 -> 1e2 Ohm at full amplitude: the harvest reported is bounded by what R = 1e2 gives in a
     steady cycle plus the capacitor's stored energy (the trapezoidal circuit rings when dt >> R C_p)."""
-    env = make(spin_up_cycles=3.0)
+    env = make(spin_up_cycles=3.0, fidelity=fidelity)
     hi = env.command_to_action(12.0, 12.0, 1e8)
     lo = env.command_to_action(12.0, 12.0, 1e2)
     env.reset(seed=0, options={"initial_action": hi})
@@ -252,7 +259,7 @@ def test_switching_the_load_does_not_create_energy():
 
 
 def test_fast_fidelity_passes_the_checkers_and_matches_the_reference_at_small_amplitude():
-    """fidelity="fast" (experimental, docs/fast.md): same API; exact to first order, so at 2 deg it
+    """fidelity="fast" (the default, docs/fast.md): same API; exact to first order, so at 2 deg it
     agrees with the reference UVLM to a few percent."""
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 

@@ -186,7 +186,7 @@ def test_operator_cache_roundtrip_and_corruption(tmp_path):
     assert len(files) == 1
     loaded = build_operators(cfg, dt, opts, cache_dir=tmp_path)
     assert loaded.stations is None  # came from the file
-    for name in ("ainv", "wake_op", "wake_half", "p_gen", "z_q"):
+    for name in ("ainv", "wake_op", "wake_half_a", "wake_half_b", "group_start", "p_gen", "z_q"):
         assert np.array_equal(getattr(loaded, name), getattr(built, name))
     assert loaded.capacity == built.capacity and loaded.dt == built.dt
     a = FastCoupledSolver(cfg, 2e4, dt, operators=built)
@@ -216,3 +216,34 @@ def test_energy_budget_closes():
     cfg = pt.TailConfig()
     s = simulate_fast(cfg, cfg.frequency_hz(6.0), 8.0, 2e4, cycles=10).summary()
     assert abs(s["energy_balance_residual"]) < 1e-3
+
+
+def test_wake_lumping_groups_and_error():
+    """Groups grow geometrically; lumping 0 is every row exact; the default changes an 8 deg run
+    at k = 6 (unimorph, near its in-water resonance) by < 1e-4 (docs/fast.md, "Wake lumping")."""
+    from piezotail_env.fast import DEFAULT_WAKE_LUMPING, wake_groups
+
+    starts = wake_groups(400, 1.0, 5.0, 0.2)
+    sizes = np.diff(starts)
+    assert starts[0] == 0 and starts[-1] == 400 and np.all(sizes >= 1)
+    assert np.all(sizes[:-1] <= np.maximum(1, 0.2 * (5.0 + starts[:-2]) + 1e-12))
+    assert np.array_equal(wake_groups(50, 1.0, 5.0, 0.0), np.arange(51))
+    with pytest.raises(ValueError, match="wake_lumping"):
+        wake_groups(10, 1.0, 1.0, -0.1)
+    cfg = pt.TailConfig(piezo=True)
+    f = cfg.frequency_hz(6.0)
+    dt = pt.default_time_step(cfg, f)
+    n = int(4 * round(1.0 / (f * dt)))
+    th, thd, thdd = HarmonicPitch(np.radians(8.0), f, ramp_time_s=1.0 / f).evaluate(np.arange(n + 1) * dt)
+    outs = []
+    for lumping in (0.0, DEFAULT_WAKE_LUMPING):
+        fs = FastCoupledSolver(cfg, 2e4, dt, wake_lumping=lumping)
+        fs.reset(thdd[0])
+        outs.append(fs.run(th[1:], thd[1:], thdd[1:]))
+        if lumping == 0.0:
+            assert fs.ops.n_groups == fs.ops.capacity
+        else:
+            assert fs.ops.n_groups < fs.ops.capacity // 10
+    exact, lumped = outs
+    scale = np.abs(exact).max(axis=0)
+    assert np.all(np.abs(lumped - exact).max(axis=0) <= 1e-4 * scale)

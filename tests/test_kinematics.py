@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from piezotail_env.kinematics import HarmonicPitch, smooth_ramp
+from piezotail_env.kinematics import HarmonicPitch, PitchController, smooth_ramp
 
 
 def test_no_ramp_is_the_papers_sinusoid():
@@ -60,3 +60,17 @@ def test_controller_changes_command_smoothly_and_phase_continuously():
     np.testing.assert_allclose(thdd[late], -(w**2) * th[late], atol=1e-6 * w**2)
     t_end = c.time_to_phase(t_switch, c.phase(t_switch) + 2 * math.pi)
     assert c.phase(t_end) == pytest.approx(c.phase(t_switch) + 2 * math.pi, abs=1e-9)
+
+
+def test_time_to_phase_inverts_the_phase_during_and_after_transitions():
+    """Random commands: phi(time_to_phase(t, target)) = target to round-off, never before t."""
+    rng = np.random.default_rng(1)
+    for _ in range(300):
+        c = PitchController(0.1, rng.uniform(2, 13))
+        t = rng.uniform(0, 1)
+        c.command(t, 0.1, rng.uniform(2, 13), rng.uniform(0, 0.3) * (rng.uniform() > 0.1))
+        t1 = t + rng.uniform(0, 0.3)
+        target = float(c.phase(t1)) + 2 * math.pi * rng.uniform(0.0, 2)
+        t_hit = c.time_to_phase(t1, target)
+        assert t_hit >= t1
+        assert float(c.phase(t_hit)) == pytest.approx(target, abs=1e-11)
