@@ -97,7 +97,10 @@ class PiezoTailEnv(gym.Env):
     ``thrust_tracking``: ``-tracking_weight * |T - T_d| / T_ref + harvest_weight * P_h/P_h_ref
     - effort_weight * P_in/P_ref``, with the demand T_d of the step. T_ref = 1/2 rho U^2 b c
     (``thrust_reference_n``, a thrust coefficient of 1), P_ref = 1/2 rho U^3 b c
-    (``power_reference_w``), P_h_ref = ``harvest_reference_w`` (1 mW). ``info`` carries every term.
+    (``power_reference_w``), P_h_ref = ``harvest_reference_w`` (10 mW: the order of the paper's harvest
+    at its design point, Table 2, so the harvest term is of order one; its marginal value per unit
+    thrust coefficient, about 2.6 at 13 Hz, stays below ``tracking_weight`` so that the tracking task
+    tracks). ``info`` carries every term.
 
     ## Starting State
     The tail at rest in still relative flow; the initial command is drawn uniformly from the action
@@ -118,7 +121,7 @@ class PiezoTailEnv(gym.Env):
     ranges above, ``thrust_weight`` (1.0), ``harvest_weight`` (1.0), ``effort_weight`` (0.2),
     ``tracking_weight`` (4.0), ``thrust_demand_range`` ((0.1, 0.8), thrust coefficients),
     ``demand_segment_steps`` ((6, 16)), ``flow_speed_range`` (None = the config's U_inf),
-    ``harvest_reference_w`` (1e-3), ``failure_penalty`` (10.0), ``render_mode``.
+    ``harvest_reference_w`` (1e-2), ``failure_penalty`` (10.0), ``render_mode``.
 
     ## Version History
     * v0: first version; ``fidelity="fast"`` is the default (the reference UVLM with
@@ -146,7 +149,7 @@ class PiezoTailEnv(gym.Env):
         thrust_demand_range: tuple[float, float] = (0.1, 0.8),
         demand_segment_steps: tuple[int, int] = (6, 16),
         flow_speed_range: tuple[float, float] | None = None,
-        harvest_reference_w: float = 1e-3,
+        harvest_reference_w: float = 1e-2,
         failure_penalty: float = 10.0,
         render_mode: str | None = None,
     ) -> None:
