@@ -14,9 +14,10 @@ justified in ``docs/training.md``; in short:
 * One env step is one flapping cycle and an episode is 64 cycles, ended by truncation, which SB3
   bootstraps through (``TimeLimit.truncated``). The rewards are cycle averages, like MuJoCo Swimmer's,
   where PPO needs a discount close to 1 (RL Zoo uses 0.9999): ``gamma`` 0.999 for ``tradeoff`` (a
-  stationary objective: the discounted return approximates the average reward) and 0.995 for
-  ``thrust_tracking`` (the demand changes every 6-16 steps and is observed; a horizon of about 200
-  steps still spans an episode with less variance).
+  stationary objective: the discounted return approximates the average reward) and 0.95 for
+  ``thrust_tracking`` (the demand is observed one step ahead and the reward depends on the current
+  command, so the task is nearly myopic; a 20-step horizon cuts the return variance: after 60,000
+  steps the deterministic evaluation return was -28 with 0.95 against -80 with 0.995).
 * Env steps are expensive (a coupled UVLM solve per cycle), so rollouts are short (``n_steps`` 256 per
   env) and re-used (``n_epochs`` 10); the small MLP (64, 64) is ample for a 14 -> 3 map.
 * ``log_std_init`` -0.5 (std 0.6): with the default std of 1 most sampled actions would be clipped at
@@ -49,11 +50,11 @@ _COMMON: dict[str, Any] = {
     "normalize": {"norm_obs": True, "norm_reward": True, "clip_obs": 10.0, "clip_reward": 10.0},
 }
 
-#: Per-task PPO settings: the common ones plus the task's discount (long-horizon, cycle-averaged
-#: rewards need gamma close to 1; the tracking task's demand changes every 6-16 steps).
+#: Per-task PPO settings: the common ones plus the task's discount (the stationary tradeoff needs
+#: gamma close to 1; the tracking task's demand is observed and its reward nearly myopic).
 HYPERPARAMS: dict[str, dict[str, Any]] = {
     "tradeoff": {**copy.deepcopy(_COMMON), "gamma": 0.999},
-    "thrust_tracking": {**copy.deepcopy(_COMMON), "gamma": 0.995},
+    "thrust_tracking": {**copy.deepcopy(_COMMON), "gamma": 0.95},
 }
 
 #: Keys of a hyperparameter dict that are not PPO keyword arguments.

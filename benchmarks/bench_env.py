@@ -44,10 +44,13 @@ def bench_solver(f: float, cycles: int) -> tuple[float, float, int]:
     return n / wall, its / n, sol.uvlm.wake_capacity
 
 
-def bench_env(fidelity: str, steps: int) -> float:
-    env = PiezoTailEnv(fidelity=fidelity)
+def bench_env(fidelity: str, steps: int, task: str = "tradeoff", warmup: int = 5) -> float:
+    """Env steps per second with random commands, after ``warmup`` steps (JIT, operator build)."""
+    env = PiezoTailEnv(fidelity=fidelity, task=task)
     env.reset(seed=0)
     env.action_space.seed(0)
+    for _ in range(warmup):
+        env.step(env.action_space.sample())
     t0 = time.perf_counter()
     for _ in range(steps):
         env.step(env.action_space.sample())
@@ -56,19 +59,24 @@ def bench_env(fidelity: str, steps: int) -> float:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--steps", type=int, default=10, help="env steps per fidelity (default 10)")
+    p.add_argument("--steps", type=int, default=10, help="reference env steps (default 10)")
+    p.add_argument("--fast-steps", type=int, default=500, help="fast env steps per task (default 500)")
+    p.add_argument("--skip-solver", action="store_true", help="only the env throughput")
     p.add_argument("--cycles", type=int, default=3, help="pitch cycles per solver benchmark (default 3)")
     args = p.parse_args()
-    print("| pitch frequency (Hz) | solver steps/s (1 core) | mean Newton iterations | wake rows |")
-    print("|---|---|---|---|")
-    for f in (2.0, 6.7, 13.0):
-        rate, its, rows = bench_solver(f, args.cycles)
-        print(f"| {f:g} | {rate:.1f} | {its:.2f} | {rows} |")
-    print()
-    print("| fidelity | env steps/s (1 core, one cycle per step, random commands) |")
-    print("|---|---|")
+    if not args.skip_solver:
+        print("| pitch frequency (Hz) | solver steps/s (1 core) | mean Newton iterations | wake rows |")
+        print("|---|---|---|---|")
+        for f in (2.0, 6.7, 13.0):
+            rate, its, rows = bench_solver(f, args.cycles)
+            print(f"| {f:g} | {rate:.1f} | {its:.2f} | {rows} |")
+        print()
+    print("| fidelity | task | env steps/s (1 core, one cycle per step, random commands) |")
+    print("|---|---|---|")
     for fid in FIDELITIES:
-        print(f"| {fid} | {bench_env(fid, args.steps):.2f} |")
+        for task in ("tradeoff", "thrust_tracking"):
+            n = args.fast_steps if fid == "fast" else args.steps
+            print(f"| {fid} | {task} | {bench_env(fid, n, task):.2f} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -109,9 +109,11 @@ def test_bad_env_kwargs_on_the_command_line_exit_with_a_message(tmp_path, capsys
     assert "gama" in capsys.readouterr().err
 
 
-def test_hyperparams_are_data_with_gamma_close_to_one():
+def test_hyperparams_are_data_with_the_documented_discounts():
+    # docs/training.md: the stationary tradeoff needs gamma close to 1, tracking is nearly myopic
+    assert HYPERPARAMS["tradeoff"]["gamma"] == 0.999 and HYPERPARAMS["thrust_tracking"]["gamma"] == 0.95
     for task, hp in HYPERPARAMS.items():
-        assert hp["gamma"] >= 0.99 and hp["policy"] == "MlpPolicy", task
+        assert hp["policy"] == "MlpPolicy", task
         assert hyperparams_for(task)["normalize"]["norm_obs"]
     hp = hyperparams_for("tradeoff", parse_kv_pairs(["gamma=0.99", "policy_kwargs.net_arch=[8]"],
                                                      option="--hyperparams"))  # fmt: skip
