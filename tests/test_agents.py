@@ -317,3 +317,21 @@ def test_baselines_through_the_evaluate_command(tmp_path, capsys):
 def test_constant_policy_validates_its_action():
     with pytest.raises(ValueError, match="finite"):
         ConstantPolicy([0.0, np.nan, 0.0])
+
+
+def test_report_mean_and_confidence_interval_across_seeds(tmp_path, capsys):
+    from agents import report
+
+    paths = []
+    for i, ret in enumerate((10.0, 14.0, 12.0)):
+        p = tmp_path / f"s{i}.json"
+        agg = {"return": {"mean": ret, "std": 0.0}, "mean_thrust_n": {"mean": 0.1, "std": 0.0}}
+        p.write_text(json.dumps({"policy": f"PPO {i}", "aggregate": agg}))
+        paths.append(p)
+    rows, mean, half = report.summarise(paths)
+    assert mean == pytest.approx(12.0) and half == pytest.approx(4.303 * 2.0 / np.sqrt(3), rel=1e-6)
+    assert report.main([str(p) for p in paths[:2]] + ["--baseline", str(paths[2])]) == 0
+    out = capsys.readouterr().out
+    assert "PPO / baseline = 1.000" in out and "| PPO 0 | 10.0 |" in out
+    with pytest.raises(SystemExit):
+        report.main([str(tmp_path / "missing.json")])

@@ -1,0 +1,88 @@
+"""Summarise evaluations (``summary.json`` of ``python -m agents.evaluate``) across training seeds.
+
+    python -m agents.report runs/eval/tracking_seed*/summary.json --baseline runs/eval/constant/summary.json
+
+Prints a Markdown table: one row per evaluation (mean episode return and physical means over its
+episodes), then the mean over the PPO evaluations with a 95 % confidence interval across seeds
+(Student t, n - 1 degrees of freedom) and, with ``--baseline``, the ratio to each baseline's mean
+return. Used for docs/results.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+__all__ = ["t_quantile_975", "summarise", "main"]
+
+# two-sided 95 % Student t quantiles for 1..10 degrees of freedom
+_T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228)
+_COLUMNS = (
+    ("mean_thrust_n", "thrust (N)", 1.0),
+    ("mean_abs_thrust_error_n", "abs. thrust error (N)", 1.0),
+    ("mean_harvested_power_w", "P_harv (mW)", 1e3),
+    ("mean_input_power_w", "P_in (W)", 1.0),
+    ("mean_frequency_hz", "f (Hz)", 1.0),
+    ("mean_pitch_amplitude_deg", "theta_0 (deg)", 1.0),
+)
+
+
+def t_quantile_975(dof: int) -> float:
+    """The 97.5 % quantile of Student's t with ``dof`` >= 1 degrees of freedom (1.96 beyond 10)."""
+    if dof < 1:
+        raise ValueError(f"degrees of freedom must be >= 1, got {dof}")
+    return _T975[dof - 1] if dof <= len(_T975) else 1.96
+
+
+def summarise(paths: Sequence[Path]) -> tuple[list[dict], float, float]:
+    """Rows (label, mean return, physical means) and the mean return and 95 % CI half-width
+    across the evaluations (0 for a single one)."""
+    rows = []
+    for p in paths:
+        d = json.loads(Path(p).read_text())
+        agg = d["aggregate"]
+        rows.append({"label": d.get("model") or d["policy"], "return": agg["return"]["mean"],
+                     **{k: agg[k]["mean"] for k, _, _ in _COLUMNS if k in agg}})  # fmt: skip
+    n = len(rows)
+    mean = sum(r["return"] for r in rows) / n
+    if n < 2:
+        return rows, mean, 0.0
+    sd = math.sqrt(sum((r["return"] - mean) ** 2 for r in rows) / (n - 1))
+    return rows, mean, t_quantile_975(n - 1) * sd / math.sqrt(n)
+
+
+def _table(rows: list[dict]) -> list[str]:
+    head = "| evaluation | return | " + " | ".join(name for _, name, _ in _COLUMNS) + " |"
+    out = [head, "|" + "---|" * (2 + len(_COLUMNS))]
+    for r in rows:
+        cells = [f"{r[k] * s:.4g}" if k in r else "-" for k, _, s in _COLUMNS]
+        out.append(f"| {r['label']} | {r['return']:.1f} | " + " | ".join(cells) + " |")
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m agents.report", description=__doc__.splitlines()[0])
+    p.add_argument("evaluations", nargs="+", type=Path, help="summary.json files of the PPO evaluations")
+    p.add_argument("--baseline", action="append", type=Path, default=[],
+                   help="summary.json of a baseline evaluation (repeatable)")  # fmt: skip
+    args = p.parse_args(argv)
+    for path in [*args.evaluations, *args.baseline]:
+        if not path.is_file():
+            p.error(f"no such evaluation file: {path}")
+    rows, mean, half = summarise(args.evaluations)
+    base_rows = [summarise([b])[0][0] for b in args.baseline]
+    print("\n".join(_table(rows + base_rows)))
+    print()
+    print(f"PPO over {len(rows)} evaluation(s): mean return {mean:.1f} +/- {half:.1f} (95 % CI across seeds)")
+    for b in base_rows:
+        ratio = mean / b["return"] if b["return"] else float("nan")
+        print(f"  vs {b['label']}: {b['return']:.1f} "
+              f"(PPO / baseline = {ratio:.3f}, difference {mean - b['return']:+.1f})")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

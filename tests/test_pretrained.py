@@ -1,0 +1,41 @@
+"""The committed pretrained policies (agents/pretrained/<task>/) reproduce their documented returns.
+
+Each folder holds the SB3 zip, its VecNormalize statistics, the run's run_config.json and training
+logs, and ``evaluation.json``: the output of ``python -m agents.evaluate agents/pretrained/<task>
+--episodes 10 --seed 1000`` quoted in docs/results.md. The env and the policy are deterministic, so
+a re-run reproduces each episode's return up to floating-point differences between machines.
+"""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from agents import evaluate as ev
+from agents.checkpoints import load_run_config
+from agents.envs import make_env
+from agents.rollout import run_episode
+
+PRETRAINED = Path(__file__).resolve().parents[1] / "agents" / "pretrained"
+TASKS = sorted(p.name for p in PRETRAINED.glob("*") if (p / "evaluation.json").exists())
+
+
+def test_both_tasks_have_a_pretrained_policy():
+    assert TASKS == ["thrust_tracking", "tradeoff"]
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_pretrained_policy_reproduces_its_documented_return(task):
+    folder = PRETRAINED / task
+    doc = json.loads((folder / "evaluation.json").read_text())
+    cfg = load_run_config(folder)
+    assert cfg["task"] == task == doc["env"]["task"]
+    env = make_env(env_id=cfg["env_id"], task=task, env_kwargs=cfg.get("env_kwargs", {}),
+                   max_episode_steps=cfg.get("max_episode_steps"))  # fmt: skip
+    try:
+        policy = ev.load_policy(folder, env)
+        for rec in doc["per_episode"][:3]:
+            ep = run_episode(env, policy, rec["seed"])
+            assert ep.episode_return == pytest.approx(rec["return"], rel=1e-3, abs=1e-3)
+    finally:
+        env.close()
