@@ -125,8 +125,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--fidelity",
         choices=("reference", "fast"),
         default="reference",
-        help="'reference' = nonlinear UVLM, strongly coupled (default); 'fast' = experimental "
-        "linearised frozen-wake model, ~500x faster, accurate at small amplitude or low k (docs/fast.md)",
+        help="'reference' = nonlinear UVLM, strongly coupled (default); 'fast' = linearised "
+        "frozen-wake model, ~1000x faster, exact to first order, overstates the in-water resonance "
+        "at large amplitude (trust map in docs/fast.md)",
     )
     s.add_argument(
         "--dt",

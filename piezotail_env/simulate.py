@@ -366,9 +366,9 @@ def simulate(
     :param cycles: number of pitch periods simulated, >= 1.
     :param fluid: "none" (in vacuo) or "uvlm" (3D unsteady vortex lattice, strongly coupled).
     :param wake: UVLM wake convection, "prescribed" (with the free stream, default) or "free".
-    :param fidelity: "reference" (the nonlinear UVLM, strongly coupled) or "fast" (experimental:
-        the linearised frozen-wake model of :mod:`piezotail_env.fast`, ~500x faster, exact to first
-        order but not yet accurate at large amplitude for k > 4, see docs/fast.md).
+    :param fidelity: "reference" (the nonlinear UVLM, strongly coupled) or "fast" (the linearised
+        frozen-wake model of :mod:`piezotail_env.fast`, ~1000x faster, exact to first order but
+        overstating the in-water resonance at large amplitude, k ~ 4-9; trust map in docs/fast.md).
     :param dt: time step (s); default :func:`default_time_step`. At most a quarter period.
     :param average_cycles: how many final full cycles :meth:`SimulationResult.summary` averages.
     :param ramp_cycles: duration of the smooth start in periods (0 = the paper's impulsive start);
