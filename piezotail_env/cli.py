@@ -123,11 +123,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument(
         "--fidelity",
-        choices=("reference", "fast"),
+        choices=("reference", "medium", "fast"),
         default="reference",
-        help="'reference' = nonlinear UVLM, strongly coupled (default); 'fast' = linearised "
-        "frozen-wake model, ~1000x faster, exact to first order, overstates the in-water resonance "
-        "at large amplitude (trust map in docs/fast.md)",
+        help="'reference' = nonlinear UVLM, strongly coupled (default); 'medium' = the same model "
+        "with a coarsened far wake and a looser Newton tolerance, within ~1-2%% of the "
+        "reference and 2-5x faster (docs/medium.md); 'fast' = linearised frozen-wake model, ~1000x faster, "
+        "exact to first order, overstates the in-water resonance at large amplitude (trust map in "
+        "docs/fast.md)",
     )
     s.add_argument(
         "--dt",

@@ -91,7 +91,7 @@ class CoupledSolver:
     :param fluid: "none" (in vacuo) or "uvlm".
     :param wake: "prescribed" (free-stream convection, default) or "free" (UVLM only).
     :param uvlm_options: extra keyword arguments of :class:`~piezotail_env.uvlm.UVLMSolver`
-        (``wake_length_chords``, ``core_radius``, ...).
+        (``wake_length_chords``, ``core_radius``, ``far_wake_coarsening``, ...).
     """
 
     def __init__(

@@ -19,7 +19,7 @@ __all__ = ["PiezoTailEnv", "FIDELITIES", "TASKS"]
 #: "fast" (default): the linearised frozen-wake model of piezotail_env.fast, ~1000x faster than
 #: "reference" (the nonlinear UVLM, strongly coupled); exact to first order in the amplitude, it
 #: overstates the in-water resonance at 8 deg (docs/fast.md): validate designs on "reference".
-FIDELITIES = ("fast", "reference")
+FIDELITIES = ("fast", "medium", "reference")
 TASKS = ("tradeoff", "thrust_tracking")
 _OBS_CLIP = 10.0
 
@@ -114,7 +114,9 @@ class PiezoTailEnv(gym.Env):
     ## Arguments
     ``task`` ("tradeoff"), ``fidelity`` ("fast": the linearised frozen-wake UVLM, ~500 env steps/s
     per core, exact to first order but overstating the in-water resonance at large amplitude, see
-    docs/fast.md; "reference": the nonlinear UVLM, about one env step per second), ``config`` (a
+    docs/fast.md; "medium": the nonlinear UVLM with a coarsened far wake and a looser Newton
+    tolerance, within ~1-2 % of the reference, 2-5x faster than it, docs/medium.md; "reference":
+    the nonlinear UVLM, about one env step per second), ``config`` (a
     TailConfig or a dict of
     TailConfig fields), ``cycles_per_step`` (1.0), ``transition_cycles`` (0.5), ``spin_up_cycles``
     (2.0), ``steps_per_cycle`` (48: solver steps per cycle at the highest frequency), the action
@@ -261,6 +263,10 @@ class PiezoTailEnv(gym.Env):
                 from piezotail_env.fast import FastCoupledSolver
 
                 self._solver = FastCoupledSolver(config, 1e4, dt)
+            elif self.fidelity == "medium":
+                from piezotail_env.medium import medium_solver
+
+                self._solver = medium_solver(config, 1e4, dt)
             else:
                 self._solver = CoupledSolver(config, 1e4, dt, fluid="uvlm")
             self._solver_key = key

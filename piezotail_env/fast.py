@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import os
 from pathlib import Path
 
@@ -38,8 +37,16 @@ from piezotail_env.coupling import StepRecord
 from piezotail_env.newmark import BeamState, NewmarkIntegrator
 from piezotail_env.structure import build_beam
 from piezotail_env.uvlm.kernels import influence_matrix
+from piezotail_env.uvlm.wake import wake_groups
 
-__all__ = ["FastOperators", "FastCoupledSolver", "build_operators", "operator_cache_key", "simulate_fast"]
+__all__ = [
+    "FastOperators",
+    "FastCoupledSolver",
+    "build_operators",
+    "operator_cache_key",
+    "simulate_fast",
+    "wake_groups",
+]
 
 #: Bump when the operators' definition changes: invalidates every on-disk cache file.
 OPERATOR_FORMAT = 2
@@ -49,24 +56,6 @@ _SCALARS = ("speed", "rho", "dt", "nx", "ny", "n_panels", "n_dof", "capacity", "
 #: Default wake lumping (docs/fast.md, "Wake lumping"): a group of wake rows may be as long as this
 #: fraction of its distance from the last collocation point. 0 keeps every row exact.
 DEFAULT_WAKE_LUMPING = 0.2
-
-
-def wake_groups(capacity: int, row_m: float, offset_m: float, lumping: float) -> np.ndarray:
-    """Start ages of the wake-row groups (n_groups + 1,), the last entry = ``capacity``.
-
-    A group starting at age m (distance d = offset + m * row from the last collocation point) holds
-    max(1, floor(lumping * d / row)) rows: rows are exact near the trailing edge and grouped
-    geometrically further away (the group's relative length is at most ``lumping``).
-    """
-    if not (0.0 <= lumping <= 1.0):
-        raise ValueError(f"wake_lumping must be in [0, 1], got {lumping!r}")
-    starts = [0]
-    m = 0
-    while m < capacity:
-        size = max(1, int(math.floor(lumping * (offset_m + m * row_m) / row_m)))
-        m = min(capacity, m + size)
-        starts.append(m)
-    return np.array(starts, dtype=np.int64)
 
 
 class FastOperators:

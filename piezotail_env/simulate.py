@@ -32,7 +32,7 @@ __all__ = [
 ]
 
 #: Solver fidelities of :func:`simulate` (and of the environment).
-FIDELITIES = ("reference", "fast")
+FIDELITIES = ("reference", "medium", "fast")
 #: Fewest time steps per pitch period of the default time step (docs/model.md, convergence study).
 MIN_STEPS_PER_PERIOD = 96
 #: Highest pitch frequency accepted (Hz). The default time step is converged to 0.5 % up to here.
@@ -366,7 +366,9 @@ def simulate(
     :param cycles: number of pitch periods simulated, >= 1.
     :param fluid: "none" (in vacuo) or "uvlm" (3D unsteady vortex lattice, strongly coupled).
     :param wake: UVLM wake convection, "prescribed" (with the free stream, default) or "free".
-    :param fidelity: "reference" (the nonlinear UVLM, strongly coupled) or "fast" (the linearised
+    :param fidelity: "reference" (the nonlinear UVLM, strongly coupled), "medium" (the same model
+        with a coarsened far wake and a looser Newton tolerance, :mod:`piezotail_env.medium`, within
+        ~1-2 % of the reference and 2-5x faster; docs/medium.md) or "fast" (the linearised
         frozen-wake model of :mod:`piezotail_env.fast`, ~1000x faster, exact to first order but
         overstating the in-water resonance at large amplitude, k ~ 4-9; trust map in docs/fast.md).
     :param dt: time step (s); default :func:`default_time_step`. At most a quarter period.
@@ -391,9 +393,9 @@ def simulate(
         raise ValueError(f"wake must be one of {WAKE_MODELS}, got {wake!r}")
     if fidelity not in FIDELITIES:
         raise ValueError(f"fidelity must be one of {FIDELITIES}, got {fidelity!r}")
-    if fidelity == "fast" and (fluid != "uvlm" or wake != "prescribed"):
+    if fidelity != "reference" and (fluid != "uvlm" or wake != "prescribed"):
         raise ValueError(
-            "fidelity='fast' needs fluid='uvlm' and wake='prescribed' (it linearises that model)"
+            f"fidelity={fidelity!r} needs fluid='uvlm' and wake='prescribed' (it approximates that model)"
         )
     period = 1.0 / f
     if dt is None:
@@ -409,6 +411,10 @@ def simulate(
         from piezotail_env.fast import FastCoupledSolver
 
         solver = FastCoupledSolver(config, r, step)
+    elif fidelity == "medium":
+        from piezotail_env.medium import medium_solver
+
+        solver = medium_solver(config, r, step)
     else:
         solver = CoupledSolver(config, r, step, fluid=fluid, wake=wake)
 
@@ -431,7 +437,7 @@ def simulate(
     if progress and steps:
         from tqdm.auto import tqdm
 
-        steps = tqdm(steps, desc=f"simulate {f:g} Hz ({fluid})", unit="step")
+        steps = tqdm(steps, desc=f"simulate {f:g} Hz ({fluid}, {fidelity})", unit="step")
     for i in steps:
         rec = solver.step(theta[i], theta_dot[i], theta_ddot[i])
         s = rec.state

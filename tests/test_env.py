@@ -103,7 +103,7 @@ def test_gymnasium_async_vector_env():
         envs.close()
 
 
-@pytest.mark.parametrize("fidelity", ["fast", "reference"])
+@pytest.mark.parametrize("fidelity", ["fast", "medium", "reference"])
 def test_constant_command_reproduces_simulate(fidelity):
     """The env adds no physics: a held command gives simulate()'s cycle means (same dt and tail)."""
     env = make(spin_up_cycles=6.0, transition_cycles=0.0, fidelity=fidelity)

@@ -156,6 +156,6 @@ def test_fast_fidelity_is_dispatched_and_validated():
     assert s.fidelity == "fast" and s.metadata()["fidelity"] == "fast"
     assert s.summary()["thrust_n"] > 0
     with pytest.raises(ValueError, match="fidelity"):
-        pt.simulate(CFG, 3.0, fidelity="medium")
+        pt.simulate(CFG, 3.0, fidelity="cfd")
     with pytest.raises(ValueError, match="fidelity"):
         pt.simulate(CFG, 3.0, fluid="none", fidelity="fast")

@@ -80,6 +80,26 @@ class FluidJacobian:
         self._w_key = key
         return self._w
 
+    def unsteady_matrix(self, g: np.ndarray | None = None) -> np.ndarray:
+        """The unsteady (added-mass) part of dF_gen/dq_t at the solver's last solve, (n, n): the
+        term rho A (n . z_B) mu_t at the load points, with mu_t (the doublet rate) linear in
+        dGamma/dt, affine in Gamma (BDF2 / Euler), and Gamma = A^-1 B_q q_t; differentiated through
+        the solver's own operators. Cheap (no Biot-Savart). ``g`` = A^-1 B_q if known."""
+        sv = self.solver
+        if sv.last_solve is None:
+            raise RuntimeError("FluidJacobian needs a solver.solve() first")
+        geom = sv.last_solve[0]
+        n = sv.n_dof
+        if n == 0:
+            return np.zeros((0, 0))
+        if g is None:
+            g = sv.circulation(geom.bn_q)
+        zero = np.zeros(sv.n_panels)
+        dgdot = sv.circulation_rate_of(g.T) - sv.circulation_rate_of(zero)  # (n, K)
+        dmu = sv.doublet_rate(dgdot).T  # (K, n), linear
+        nz = geom.load_normals @ geom.z_body
+        return self.n_load.T @ ((sv.rho * geom.areas * nz)[:, None] * dmu)
+
     def matrix(self) -> np.ndarray:
         """dF_gen/dq_t at the solver's last solve (N s/m blocks), shape (n_dof, n_dof)."""
         sv = self.solver
@@ -94,14 +114,7 @@ class FluidJacobian:
         w = self.induction(seg)
         g = sv.circulation(geom.bn_q)  # G = A^-1 B_q, (K, n)
         zb = geom.z_body
-        # the unsteady term rho A (n . z_B) mu_t at the load points; mu_t (the doublet rate) is
-        # linear in dGamma/dt, which is affine in Gamma (BDF2 / Euler): differentiate through the
-        # solver's own operators
-        zero = np.zeros(sv.n_panels)
-        dgdot = sv.circulation_rate_of(g.T) - sv.circulation_rate_of(zero)  # (n, K)
-        dmu = np.stack([sv.doublet_rate(dgdot[i]) - sv.doublet_rate(zero) for i in range(n)], axis=1)
-        nz = geom.load_normals @ zb
-        j_uns = self.n_load.T @ ((rho * geom.areas * nz)[:, None] * dmu)
+        j_uns = self.unsteady_matrix(g)
         # Kutta-Joukowski legs: f = rho Gamma_net (V x l)
         a_pts = seg[0:3].T
         lvec = (seg[3:6] - seg[0:3]).T

@@ -32,6 +32,9 @@ __all__ = [
     "lattice_segment_count",
     "lattice_segments",
     "wake_segments",
+    "near_wake_segments",
+    "coarse_wake_segment_count",
+    "coarse_wake_segments",
     "influence_matrix",
     "leg_forces",
 ]
@@ -261,6 +264,74 @@ def wake_segments(te_line, lines, gam, head, count, near, far):
         k = _wake_spanwise(te_line, lines, gam, head, count, m, far, k)
     for m in range(2, count + 1):
         k = _wake_streamwise(te_line, lines, gam, head, m, far, k)
+
+
+@njit(**JIT_OPTIONS)
+def near_wake_segments(te_line, lines, gam, head, count, near):
+    """Only the ``2 C + 1`` near segments of :func:`wake_segments` (count >= 1)."""
+    k = _wake_spanwise(te_line, lines, gam, head, count, 0, near, 0)
+    _wake_streamwise(te_line, lines, gam, head, 1, near, k)
+
+
+def coarse_wake_segment_count(n_groups: int, n_cols: int) -> int:
+    """Far segments of a wake of ``n_groups`` amalgamated groups (group 0 = ring 1 alone)."""
+    return n_groups * n_cols + (n_groups - 1) * (n_cols + 1)
+
+
+@njit(**JIT_OPTIONS)
+def coarse_wake_segments(lines, gam, head, count, starts, gbar, far):
+    """Far segments of the wake with its rings amalgamated into groups (far-wake coarsening).
+
+    Group g holds rings ``starts[g] + 1 .. starts[g + 1]`` (ring m between lines m-1 and m, as in
+    :func:`wake_segments`) and becomes one ring between lines ``starts[g]`` and ``starts[g + 1]``
+    carrying the group's mean circulation (the doublet integral of the group is kept). Group 0
+    must be ring 1 alone, so that the near segments of :func:`wake_segments` are unchanged. With
+    every group one ring this returns exactly the far list of :func:`wake_segments` (up to order).
+
+    :param starts: (G + 1,) int64 group boundaries in rings, starts[0] = 0, starts[1] = 1,
+        starts[G] = count. :param gbar: (G, C) work array (group means).
+    :param far: (7, coarse_wake_segment_count(G, C)) output: spanwise segments on the boundary
+        lines starts[1..G] (+Y, circulation gbar[g] - gbar[g-1], gbar[G] = 0), then the
+        streamwise legs of groups 1..G-1 (downstream, gbar[g, j-1] - gbar[g, j]).
+    """
+    cap = lines.shape[0]
+    nc = gam.shape[1]
+    ng = starts.shape[0] - 1
+    for g in range(ng):
+        m0 = starts[g]
+        m1 = starts[g + 1]
+        inv = 1.0 / (m1 - m0)
+        for j in range(nc):
+            acc = 0.0
+            for m in range(m0 + 1, m1 + 1):
+                acc += gam[(head - m + 1 + cap) % cap, j]
+            gbar[g, j] = acc * inv
+    k = 0
+    for g in range(1, ng + 1):
+        slot = (head - starts[g] + 1 + cap) % cap
+        for j in range(nc):
+            s = -gbar[g - 1, j]
+            if g < ng:
+                s += gbar[g, j]
+            for d in range(3):
+                far[d, k] = lines[slot, j, d]
+                far[3 + d, k] = lines[slot, j + 1, d]
+            far[6, k] = s
+            k += 1
+    for g in range(1, ng):
+        sa = (head - starts[g] + 1 + cap) % cap
+        sb = (head - starts[g + 1] + 1 + cap) % cap
+        for j in range(nc + 1):
+            s = 0.0
+            if j > 0:
+                s += gbar[g, j - 1]
+            if j < nc:
+                s -= gbar[g, j]
+            for d in range(3):
+                far[d, k] = lines[sa, j, d]
+                far[3 + d, k] = lines[sb, j, d]
+            far[6, k] = s
+            k += 1
 
 
 @njit(**JIT_OPTIONS)

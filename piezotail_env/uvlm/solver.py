@@ -105,6 +105,11 @@ class UVLMSolver:
         the lattice consistent when U dt < dx (docs/validation.md); needs dx >= U dt.
         Experimental (not the default yet).
     :param near_wake_panels: number of dx-long wake intervals lumped (>= 1).
+    :param far_wake_coarsening: evaluate the far wake's induced velocity on the body with its rings
+        amalgamated into geometric groups, each at most this fraction of its distance from the last
+        collocation point long (:class:`~piezotail_env.uvlm.wake.WakeBuffer`; the stored wake is
+        unchanged). 0 (default) = exact; prescribed wake only. Error ~ coarsening^2
+        (docs/medium.md).
     """
 
     def __init__(
@@ -123,6 +128,7 @@ class UVLMSolver:
         te_leg_force: bool = False,
         near_wake_lumping: bool = False,
         near_wake_panels: int = 3,
+        far_wake_coarsening: float = 0.0,
     ) -> None:
         if wake not in ("prescribed", "free"):
             raise ValueError(f"wake must be 'prescribed' or 'free', got {wake!r}")
@@ -141,6 +147,11 @@ class UVLMSolver:
             raise ValueError(f"tip_inset (fraction of a panel span) must be in [0, 0.5), got {tip_inset!r}")
         if not (0.0 <= shed_offset <= 20.0):
             raise ValueError(f"shed_offset (in U dt) must be in [0, 20], got {shed_offset!r}")
+        if not (0.0 <= far_wake_coarsening <= 1.0):
+            raise ValueError(f"far_wake_coarsening must be in [0, 1], got {far_wake_coarsening!r}")
+        if far_wake_coarsening > 0.0 and (wake != "prescribed" or near_wake_lumping):
+            raise ValueError("far_wake_coarsening needs wake='prescribed' and near_wake_lumping=False")
+        self.far_wake_coarsening = float(far_wake_coarsening)
         self.cfg = cfg
         self.dt = dt
         self.wake_model = wake
@@ -179,7 +190,8 @@ class UVLMSolver:
         self.n_panels = self.nx * self.ny
         self.n_dof = self.stations.n_dof
         cap = max(1, math.ceil(self.wake_length_chords * cfg.chord_m / (self.speed * dt) - 1e-9))
-        self.wake = WakeBuffer(cap, self.ny)
+        offset = float(self.stations.x_vert[self.nx] - self.stations.x_col[self.nx - 1])
+        self.wake = WakeBuffer(cap, self.ny, self.far_wake_coarsening, self.speed * dt, offset)
         self._n_seg_b = lattice_segment_count(self.nx, self.ny)
         self._aic = np.zeros((self.n_panels, self.n_panels))
         self.reset()
@@ -380,13 +392,14 @@ class UVLMSolver:
         return (gamma - g0) / self.dt
 
     def doublet_rate(self, gamma_dot: np.ndarray) -> np.ndarray:
-        """Rate of the doublet strength at the unsteady-term load points, (K,)."""
+        """Rate of the doublet strength at the unsteady-term load points, (K,) (or (m, K) for m
+        stacked rates; linear in ``gamma_dot``)."""
         if self.unsteady_term == "ring":
             return gamma_dot
-        g = gamma_dot.reshape(self.nx, self.ny)
+        g = gamma_dot.reshape(-1, self.nx, self.ny)
         out = 0.5 * g
-        out[1:] += 0.5 * g[:-1]
-        return out.reshape(-1)
+        out[:, 1:] += 0.5 * g[:, :-1]
+        return out.reshape(gamma_dot.shape)
 
     # ------------------------------------------------------------------ step
     def solve(self, theta: float, theta_dot: float, q=None, q_dot=None) -> UVLMResult:
