@@ -20,7 +20,7 @@ import numpy as np
 
 import piezotail_env as pt
 from piezotail_env.coupling import CoupledSolver
-from piezotail_env.fast import FastCoupledSolver, simulate_fast
+from piezotail_env.fast import FastCoupledSolver
 from piezotail_env.kinematics import HarmonicPitch
 
 QUANTITIES = ("harvested_power_w", "voltage_amplitude_v", "tip_amplitude_ratio", "thrust_n", "input_power_w")
@@ -62,25 +62,34 @@ def speed(k: float = 4.0, ref_steps: int = 100, fast_steps: int = 20000) -> dict
             "ratio_kernel_vs_reference": fast_rate / ref_rate}  # fmt: skip
 
 
-def compare(ks=(2, 4, 6, 8, 11), rs=(1e3, 2e4, 1e6), cycles: int = 8, out=None) -> list[dict]:
+def compare(
+    ks=(2, 4, 6, 8, 11), rs=(1e3, 2e4, 1e6), cycles: int = 8, out=None, fidelity: str = "fast"
+) -> list[dict]:
+    """summary() of ``simulate(fidelity=...)`` against the reference, bare and unimorph tails at 8 deg
+    (the issue-5 matrix); one row per case, written to ``out`` (CSV) as it goes."""
     rows = []
     for piezo in (False, True):
         for k in ks:
             for r in rs if piezo else rs[1:2]:
                 cfg = pt.TailConfig(piezo=piezo)
                 f = cfg.frequency_hz(k)
-                t0 = time.perf_counter()
-                a = pt.simulate(cfg, f, 8.0, r, cycles=cycles, fluid="uvlm").summary()
-                t_ref = time.perf_counter() - t0
-                b = simulate_fast(cfg, f, 8.0, r, cycles=cycles).summary()
-                row = {"piezo": piezo, "k": k, "R": r, "t_ref_s": t_ref}
+                times = {}
+                res = {}
+                for fid in ("reference", fidelity):
+                    t0 = time.perf_counter()
+                    run = pt.simulate(cfg, f, 8.0, r, cycles=cycles, fluid="uvlm", fidelity=fid)
+                    res[fid] = run.summary()
+                    times[fid] = time.perf_counter() - t0
+                a, b = res["reference"], res[fidelity]
+                row = {"piezo": piezo, "k": k, "R_ohm": r, "reference_time_s": times["reference"],
+                       f"{fidelity}_time_s": times[fidelity]}  # fmt: skip
                 for qn in QUANTITIES:
                     row[f"ref_{qn}"] = a[qn]
-                    row[f"fast_{qn}"] = b[qn]
+                    row[f"{fidelity}_{qn}"] = b[qn]
                     row[f"err_{qn}"] = (b[qn] - a[qn]) / abs(a[qn]) if a[qn] else float("nan")
                 rows.append(row)
                 print(" ".join(f"{key}={val:.4g}" if isinstance(val, float) else f"{key}={val}"
-                               for key, val in row.items() if not key.startswith(("ref_", "fast_"))),
+                               for key, val in row.items() if not key.startswith(("ref_", f"{fidelity}_"))),
                       flush=True)  # fmt: skip
                 if out:
                     with open(out, "w", newline="") as fh:

@@ -16,6 +16,7 @@ import csv
 import math
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -23,8 +24,6 @@ import piezotail_env as pt
 from piezotail_env.coupling import CoupledSolver
 from piezotail_env.kinematics import HarmonicPitch
 from piezotail_env.medium import DEFAULT_FAR_WAKE_COARSENING, medium_solver
-
-QUANTITIES = ("harvested_power_w", "voltage_amplitude_v", "tip_amplitude_ratio", "thrust_n", "input_power_w")
 
 
 def _write(rows, out):
@@ -36,32 +35,16 @@ def _write(rows, out):
 
 
 def _print(row):
-    print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()
-                   if not k.startswith(("ref_", "med_"))), flush=True)  # fmt: skip
+    print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()),
+          flush=True)  # fmt: skip
 
 
-def compare(ks=(2, 4, 6, 8, 11), rs=(1e3, 2e4, 1e6), cycles: int = 8, out=None) -> list[dict]:
-    rows = []
-    for piezo in (False, True):
-        for k in ks:
-            for r in rs if piezo else rs[1:2]:
-                cfg = pt.TailConfig(piezo=piezo)
-                f = cfg.frequency_hz(k)
-                t0 = time.perf_counter()
-                a = pt.simulate(cfg, f, 8.0, r, cycles=cycles, fluid="uvlm").summary()
-                t_ref = time.perf_counter() - t0
-                t0 = time.perf_counter()
-                b = pt.simulate(cfg, f, 8.0, r, cycles=cycles, fluid="uvlm", fidelity="medium").summary()
-                t_med = time.perf_counter() - t0
-                row = {"piezo": piezo, "k": k, "R_ohm": r, "reference_time_s": t_ref, "medium_time_s": t_med}
-                for qn in QUANTITIES:
-                    row[f"ref_{qn}"] = a[qn]
-                    row[f"med_{qn}"] = b[qn]
-                    row[f"err_{qn}"] = (b[qn] - a[qn]) / abs(a[qn]) if a[qn] else float("nan")
-                rows.append(row)
-                _print(row)
-                _write(rows, out)
-    return rows
+def compare(out=None) -> list[dict]:
+    """The issue-5 matrix, medium vs reference (the loop of bench_fast.compare)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_fast import compare as compare_fidelity
+
+    return compare_fidelity(out=out, fidelity="medium")
 
 
 def _run(cfg, k, r, tolerance, coarsening, cycles=8, amp_deg=8.0, steps_per_period=None) -> dict:

@@ -239,6 +239,13 @@ def _wake_streamwise(te_line, lines, gam, head, m, seg, k):
 
 
 @njit(**JIT_OPTIONS)
+def near_wake_segments(te_line, lines, gam, head, count, near):
+    """Only the ``2 C + 1`` near segments of :func:`wake_segments` (count >= 1)."""
+    k = _wake_spanwise(te_line, lines, gam, head, count, 0, near, 0)
+    _wake_streamwise(te_line, lines, gam, head, 1, near, k)
+
+
+@njit(**JIT_OPTIONS)
 def wake_segments(te_line, lines, gam, head, count, near, far):
     """Unique segments of the wake held in a ring buffer (free edges all round).
 
@@ -257,20 +264,12 @@ def wake_segments(te_line, lines, gam, head, count, near, far):
     :param near: (7, 2 C + 1) output; :param far: (7, S - 2 C - 1) output with
         S = lattice_segment_count(count, C).
     """
-    k = _wake_spanwise(te_line, lines, gam, head, count, 0, near, 0)
-    _wake_streamwise(te_line, lines, gam, head, 1, near, k)
+    near_wake_segments(te_line, lines, gam, head, count, near)
     k = 0
     for m in range(1, count + 1):
         k = _wake_spanwise(te_line, lines, gam, head, count, m, far, k)
     for m in range(2, count + 1):
         k = _wake_streamwise(te_line, lines, gam, head, m, far, k)
-
-
-@njit(**JIT_OPTIONS)
-def near_wake_segments(te_line, lines, gam, head, count, near):
-    """Only the ``2 C + 1`` near segments of :func:`wake_segments` (count >= 1)."""
-    k = _wake_spanwise(te_line, lines, gam, head, count, 0, near, 0)
-    _wake_streamwise(te_line, lines, gam, head, 1, near, k)
 
 
 def coarse_wake_segment_count(n_groups: int, n_cols: int) -> int:
@@ -279,7 +278,7 @@ def coarse_wake_segment_count(n_groups: int, n_cols: int) -> int:
 
 
 @njit(**JIT_OPTIONS)
-def coarse_wake_segments(lines, gam, head, count, starts, gbar, far):
+def coarse_wake_segments(lines, gam, head, starts, gbar, far):
     """Far segments of the wake with its rings amalgamated into groups (far-wake coarsening).
 
     Group g holds rings ``starts[g] + 1 .. starts[g + 1]`` (ring m between lines m-1 and m, as in
@@ -289,7 +288,7 @@ def coarse_wake_segments(lines, gam, head, count, starts, gbar, far):
     every group one ring this returns exactly the far list of :func:`wake_segments` (up to order).
 
     :param starts: (G + 1,) int64 group boundaries in rings, starts[0] = 0, starts[1] = 1,
-        starts[G] = count. :param gbar: (G, C) work array (group means).
+        starts[G] = the number of wake rings. :param gbar: (G, C) work array (group means).
     :param far: (7, coarse_wake_segment_count(G, C)) output: spanwise segments on the boundary
         lines starts[1..G] (+Y, circulation gbar[g] - gbar[g-1], gbar[G] = 0), then the
         streamwise legs of groups 1..G-1 (downstream, gbar[g, j-1] - gbar[g, j]).

@@ -135,7 +135,7 @@ class WakeBuffer:
         st = self.groups()
         n_far = coarse_wake_segment_count(len(st) - 1, self.ny)
         far = self._buf[: 7 * n_far].reshape(7, n_far)
-        coarse_wake_segments(self.lines, self.gamma, self.head, self.count, st, self._gbar, far)
+        coarse_wake_segments(self.lines, self.gamma, self.head, st, self._gbar, far)
         return near, far
 
     def ordered_lines(self, te_line: np.ndarray) -> np.ndarray:
