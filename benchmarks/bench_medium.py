@@ -47,7 +47,9 @@ def compare(out=None) -> list[dict]:
     return compare_fidelity(out=out, fidelity="medium")
 
 
-def _run(cfg, k, r, tolerance, coarsening, cycles=8, amp_deg=8.0, steps_per_period=None) -> dict:
+def _run(
+    cfg, k, r, tolerance, coarsening, cycles=8, amp_deg=8.0, steps_per_period=None, jacobian_interval=1
+) -> dict:
     """Same kinematics and averaging as simulate(): 2-cycle ramp, the last 2 cycles averaged."""
     f = cfg.frequency_hz(k)
     dt = pt.default_time_step(cfg, f) if steps_per_period is None else 1.0 / (f * steps_per_period)
@@ -56,6 +58,7 @@ def _run(cfg, k, r, tolerance, coarsening, cycles=8, amp_deg=8.0, steps_per_peri
     th, thd, thdd = motion.evaluate(np.arange(n + 1) * dt)
     s = CoupledSolver(cfg.replace(newton_tolerance=tolerance), r, dt, fluid="uvlm",
                       uvlm_options={"far_wake_coarsening": coarsening})  # fmt: skip
+    s.jacobian_interval = jacobian_interval
     s.reset(thdd[0])
     hist = np.zeros((n, 5))
     t0 = time.perf_counter()
@@ -79,15 +82,18 @@ CASES = ((True, 6.0, 8.0, None), (True, 11.0, 8.0, None), (False, 4.0, 8.0, None
 def convergence(cases=CASES, out=None) -> list[dict]:
     """Each case: the reference (Newton to 1e-8, exact wake), then looser tolerances and coarsenings."""
     rows = []
-    settings = ((1e-8, 0.0), (1e-5, 0.0), (1e-4, 0.0), (1e-5, 0.05), (1e-5, 0.1), (1e-5, 0.2), (1e-5, 0.3))
+    # (Newton tolerance, coarsening, Jacobian interval); the medium default is (1e-5, 0.1, 8)
+    settings = ((1e-8, 0.0, 1), (1e-5, 0.0, 1), (1e-4, 0.0, 1), (1e-5, 0.05, 1), (1e-5, 0.1, 1),
+                (1e-5, 0.2, 1), (1e-5, 0.3, 1), (1e-5, 0.1, 8))  # fmt: skip
     for piezo, k, amp, spp in cases:
         cfg = pt.TailConfig(piezo=piezo)
         base = None
-        for tol, alpha in settings:
-            res = _run(cfg, k, 2e4, tol, alpha, amp_deg=amp, steps_per_period=spp)
+        for tol, alpha, jac in settings:
+            res = _run(cfg, k, 2e4, tol, alpha, amp_deg=amp, steps_per_period=spp, jacobian_interval=jac)
             base = base or res
             row = {"piezo": piezo, "k": k, "theta0_deg": amp, "steps_per_period": spp or 0,
-                   "newton_tolerance": tol, "coarsening": alpha, "wake_groups": res["wake_groups"],
+                   "newton_tolerance": tol, "coarsening": alpha, "jacobian_interval": jac,
+                   "wake_groups": res["wake_groups"],
                    "solves_per_step": res["solves_per_step"], "steps_per_s": res["steps_per_s"]}  # fmt: skip
             for qn in ("voltage_amplitude_v", "thrust_n", "input_power_w", "tip_amplitude_m"):
                 row[f"err_{qn}"] = (res[qn] - base[qn]) / abs(base[qn]) if base[qn] else float("nan")

@@ -127,7 +127,7 @@ def build_parser() -> argparse.ArgumentParser:
         default="reference",
         help="'reference' = nonlinear UVLM, strongly coupled (default); 'medium' = the same model "
         "with a coarsened far wake and a looser Newton tolerance, within ~1-2%% of the "
-        "reference and 2-5x faster (docs/medium.md); 'fast' = linearised frozen-wake model, ~1000x faster, "
+        "reference and 2-7x faster (docs/medium.md); 'fast' = linearised frozen-wake model, ~1000x faster, "
         "exact to first order, overstates the in-water resonance at large amplitude (trust map in "
         "docs/fast.md)",
     )

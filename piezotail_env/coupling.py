@@ -134,6 +134,11 @@ class CoupledSolver:
         self.anderson = True
         #: relative change of q below which the far-wake velocity is refreshed (once per step)
         self.refresh_tolerance = 1e-4
+        #: rebuild the fluid Jacobian every this many steps (1 = every step, the reference); the
+        #: Newton loop converges to the same tolerance with a lagged Jacobian (quasi-Newton), only
+        #: its rate changes (the medium fidelity uses 8; docs/medium.md)
+        self.jacobian_interval = 1
+        self._c_a = None
 
     @property
     def load_resistance_ohm(self) -> float:
@@ -147,6 +152,7 @@ class CoupledSolver:
         """Tail at rest and undeformed, fluid at rest (no wake), V = 0, at t = 0."""
         self.state = self.integrator.initial_state(theta_ddot0)
         self.step_index = 0
+        self._c_a = None
         if self.uvlm is not None:
             self.uvlm.reset()
         torque = self.integrator.root_torque(self.state, 0.0, theta_ddot0)
@@ -190,7 +196,9 @@ class CoupledSolver:
                 residual = 0.0
                 break
             if c_a is None:
-                c_a = -self.jacobian.matrix()
+                if self._c_a is None or (self.step_index - 1) % self.jacobian_interval == 0:
+                    self._c_a = -self.jacobian.matrix()
+                c_a = self._c_a
             force = res.generalized_force + c_a @ v_it
             s1 = self.integrator.step(s0, theta_dot1, theta_ddot1, force=force, added_damping=c_a)
             if not np.all(np.isfinite(s1.q)):

@@ -115,7 +115,7 @@ class PiezoTailEnv(gym.Env):
     ``task`` ("tradeoff"), ``fidelity`` ("fast": the linearised frozen-wake UVLM, ~500 env steps/s
     per core, exact to first order but overstating the in-water resonance at large amplitude, see
     docs/fast.md; "medium": the nonlinear UVLM with a coarsened far wake and a looser Newton
-    tolerance, within ~1-2 % of the reference, 2-5x faster than it, docs/medium.md; "reference":
+    tolerance, within ~1-2 % of the reference, 2-7x faster than it, docs/medium.md; "reference":
     the nonlinear UVLM, about one env step per second), ``config`` (a
     TailConfig or a dict of
     TailConfig fields), ``cycles_per_step`` (1.0), ``transition_cycles`` (0.5), ``spin_up_cycles``

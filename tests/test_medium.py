@@ -8,7 +8,12 @@ import numpy as np
 import pytest
 
 import piezotail_env as pt
-from piezotail_env.medium import DEFAULT_FAR_WAKE_COARSENING, MEDIUM_NEWTON_TOLERANCE, medium_solver
+from piezotail_env.medium import (
+    DEFAULT_FAR_WAKE_COARSENING,
+    MEDIUM_JACOBIAN_INTERVAL,
+    MEDIUM_NEWTON_TOLERANCE,
+    medium_solver,
+)
 from piezotail_env.uvlm import UVLMSolver
 from piezotail_env.uvlm.kernels import induced_velocity
 
@@ -86,6 +91,28 @@ def test_coarsening_is_validated():
         UVLMSolver(CFG, 1e-3, wake="free", far_wake_coarsening=0.1)
 
 
+def test_a_lagged_fluid_jacobian_converges_to_the_same_step():
+    """Quasi-Newton with the Jacobian rebuilt every 8 steps: the same converged trajectory (the
+    Newton loop checks its own convergence), only the iteration count may change."""
+    from piezotail_env.coupling import CoupledSolver
+    from piezotail_env.kinematics import HarmonicPitch
+
+    f = CFG.frequency_hz(6.0)
+    dt = pt.default_time_step(CFG, f)
+    n = int(round(2 / f / dt))
+    motion = HarmonicPitch(math.radians(8.0), f, ramp_time_s=1.0 / f)
+    th, thd, thdd = motion.evaluate(np.arange(n + 1) * dt)
+    out = {}
+    for interval in (1, 8):
+        s = CoupledSolver(CFG, 2e4, dt, fluid="uvlm")
+        s.jacobian_interval = interval
+        s.reset(thdd[0])
+        recs = [s.step(th[i], thd[i], thdd[i]) for i in range(1, n + 1)]
+        out[interval] = np.array([[r.state.voltage, r.thrust_n, r.state.q[-2]] for r in recs])
+    scale = np.abs(out[1]).max(axis=0)
+    assert np.all(np.abs(out[8] - out[1]).max(axis=0) <= 1e-5 * scale)
+
+
 def test_medium_follows_the_reference_where_the_fast_model_fails():
     """Unimorph, k = 6, R = 20 kOhm, 8 deg: the fast model overstates the harvest 3.7x and the thrust
     4.7x here (docs/fast.md); the medium fidelity keeps the geometric nonlinearity and agrees with
@@ -125,6 +152,7 @@ def test_medium_solver_options():
     s = medium_solver(CFG, 2e4, 1e-3)
     assert s.uvlm.far_wake_coarsening == DEFAULT_FAR_WAKE_COARSENING
     assert s.config.newton_tolerance == MEDIUM_NEWTON_TOLERANCE
+    assert s.jacobian_interval == MEDIUM_JACOBIAN_INTERVAL
     s = medium_solver(CFG, 2e4, 1e-3, far_wake_coarsening=0.0, uvlm_options={"wake_length_chords": 2.0})
     assert s.uvlm.far_wake_coarsening == 0.0 and s.uvlm.wake_length_chords == 2.0
     with pytest.raises(ValueError, match="fidelity"):

@@ -74,6 +74,32 @@ def test_lattice_velocity_vs_naive(core):
     np.testing.assert_allclose(out, ref, rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.parametrize("core", [0.0, 0.03])
+def test_ring_induction_matrix_vs_naive_rings(core):
+    """Column r of the induction matrix is ring r's own velocity (four legs, textbook order)."""
+    rng = np.random.default_rng(7)
+    nr, nc = 3, 4
+    verts = _random_lattice(rng, nr, nc)
+    seg = np.zeros((7, K.lattice_segment_count(nr, nc)))
+    K.lattice_segments(verts, rng.standard_normal((nr, nc)), seg)
+    # the ring -> segment incidence, as FluidJacobian builds it
+    d = np.zeros((seg.shape[1], nr * nc))
+    unit = np.empty_like(seg)
+    for r in range(nr * nc):
+        g = np.zeros((nr, nc))
+        g.flat[r] = 1.0
+        K.lattice_segments(verts, g, unit)
+        d[:, r] = unit[6]
+    ring_seg = np.array([np.flatnonzero(d[:, r]) for r in range(nr * nc)], dtype=np.int64)
+    ring_sign = np.ascontiguousarray(np.take_along_axis(d.T, ring_seg, axis=1))
+    pts = rng.uniform(-1, 5, size=(40, 3))
+    out = np.zeros((40, 3, nr * nc))
+    K.ring_induction_matrix(pts, seg, ring_seg, ring_sign, core**2, out)
+    for r in range(nr * nc):
+        ref = naive.ring_velocity(pts, naive.ring_corners(verts, *divmod(r, nc)), 1.0, core)
+        np.testing.assert_allclose(out[:, :, r], ref, rtol=1e-9, atol=1e-12)
+
+
 def test_influence_matrix_vs_naive():
     rng = np.random.default_rng(3)
     verts = _random_lattice(rng, 3, 4)

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from piezotail_env.uvlm.kernels import induced_velocity, lattice_segment_count, lattice_segments
+from piezotail_env.uvlm.kernels import lattice_segment_count, lattice_segments, ring_induction_matrix
 from piezotail_env.uvlm.solver import UVLMSolver
 
 __all__ = ["FluidJacobian"]
@@ -50,7 +50,8 @@ class FluidJacobian:
             lattice_segments(verts, g, seg)
             d[:, r] = seg[6]
         self.incidence = d
-        self._ring_segments = [np.flatnonzero(d[:, r]) for r in range(k)]
+        self._ring_seg = np.array([np.flatnonzero(d[:, r]) for r in range(k)], dtype=np.int64)  # (K, 4)
+        self._ring_sign = np.ascontiguousarray(np.take_along_axis(d.T, self._ring_seg, axis=1))
         # interpolation rows at the legs' midpoints and the collocation points (as in loads.py)
         if st.n_dof:
             n_span = np.repeat(st.n_vert, ny, axis=0)
@@ -64,19 +65,14 @@ class FluidJacobian:
         self._w_key = None
 
     def induction(self, seg: np.ndarray) -> np.ndarray:
-        """W (S, 3, K): velocity at each bound leg's midpoint per unit circulation of each ring."""
+        """W (S, 3, K): velocity at each bound leg's midpoint per unit circulation of each ring
+        (one numba kernel: each unique segment evaluated once per midpoint)."""
         key = seg[:6].tobytes()
         if key == self._w_key:
             return self._w
         mids = np.ascontiguousarray(0.5 * (seg[0:3] + seg[3:6]).T)
-        core2 = self.solver.core_radius_squared
-        out = np.zeros((self.n_seg, 3))
-        for r, idx in enumerate(self._ring_segments):
-            s_r = np.ascontiguousarray(seg[:, idx])
-            s_r[6] = self.incidence[idx, r]
-            out[:] = 0.0
-            induced_velocity(mids, s_r, core2, out)
-            self._w[:, :, r] = out
+        ring_induction_matrix(mids, np.ascontiguousarray(seg), self._ring_seg, self._ring_sign,
+                              self.solver.core_radius_squared, self._w)  # fmt: skip
         self._w_key = key
         return self._w
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 __all__ = [
@@ -36,6 +37,7 @@ __all__ = [
     "coarse_wake_segment_count",
     "coarse_wake_segments",
     "influence_matrix",
+    "ring_induction_matrix",
     "leg_forces",
 ]
 
@@ -331,6 +333,49 @@ def coarse_wake_segments(lines, gam, head, starts, gbar, far):
                 far[3 + d, k] = lines[sb, j, d]
             far[6, k] = s
             k += 1
+
+
+@njit(**JIT_OPTIONS)
+def ring_induction_matrix(points, seg, ring_seg, ring_sign, core2, out):
+    """Velocity at each point per unit circulation of each ring, out (P, 3, K).
+
+    The unit-strength velocity of every unique segment of ``seg`` (its own circulation row is
+    ignored) is evaluated once per point and added to the rings that own the segment: ring r owns
+    segments ``ring_seg[r, :]`` with orientation signs ``ring_sign[r, :]`` (+-1, the incidence of
+    :func:`lattice_segments`). Cost: P * S evaluations + 4 P K adds (instead of 4 P K evaluations).
+
+    :param points: (P, 3); :param seg: (7, S) segment list; :param ring_seg: (K, 4) int64;
+    :param ring_sign: (K, 4); :param core2: squared core radius (m^2); :param out: (P, 3, K),
+    overwritten.
+    """
+    n_pts = points.shape[0]
+    n_seg = seg.shape[1]
+    n_ring = ring_seg.shape[0]
+    n_leg = ring_seg.shape[1]
+    unit = np.empty((n_seg, 3))
+    for p in range(n_pts):
+        px = points[p, 0]
+        py = points[p, 1]
+        pz = points[p, 2]
+        for s in range(n_seg):
+            u, v, w = segment_velocity(px, py, pz, seg[0, s], seg[1, s], seg[2, s], seg[3, s], seg[4, s],
+                                       seg[5, s], core2)  # fmt: skip
+            unit[s, 0] = u
+            unit[s, 1] = v
+            unit[s, 2] = w
+        for r in range(n_ring):
+            u = 0.0
+            v = 0.0
+            w = 0.0
+            for leg in range(n_leg):
+                s = ring_seg[r, leg]
+                sg = ring_sign[r, leg]
+                u += sg * unit[s, 0]
+                v += sg * unit[s, 1]
+                w += sg * unit[s, 2]
+            out[p, 0, r] = u
+            out[p, 1, r] = v
+            out[p, 2, r] = w
 
 
 @njit(**JIT_OPTIONS)
