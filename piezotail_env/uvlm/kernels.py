@@ -36,6 +36,7 @@ __all__ = [
     "near_wake_segments",
     "coarse_wake_segment_count",
     "coarse_wake_segments",
+    "unit_segment_velocities",
     "influence_matrix",
     "ring_induction_matrix",
     "leg_forces",
@@ -55,13 +56,12 @@ _TINY_DEN = 1e-40
 _COLLINEAR = 1e-24
 
 
-@njit(**JIT_OPTIONS)
-def segment_velocity(px, py, pz, ax, ay, az, bx, by, bz, core2):
-    """Velocity induced at P by a unit-circulation straight segment A -> B (Katz & Plotkin eq. 10.115).
-
-    ``v = (r1 x r2) / (4 pi (|r1 x r2|^2 + r_c^2 |r0|^2)) * r0 . (r1/|r1| - r2/|r2|)``, with
-    r1 = P - A, r2 = P - B, r0 = B - A and core2 = r_c^2 (m^2).
-    """
+@njit(inline="always", **JIT_OPTIONS)
+def _biot_savart(px, py, pz, ax, ay, az, bx, by, bz, core2):
+    """(r1 x r2, f) with 4 pi v = f (r1 x r2) for a unit segment A -> B: the one Biot-Savart body
+    of the package (see :func:`segment_velocity`). Every kernel calls it; ``inline="always"``
+    inlines it into their loops at numba's IR level, so that LLVM vectorises the loops over
+    segments (a plain call is not vectorised: 3-4x slower)."""
     r1x = px - ax
     r1y = py - ay
     r1z = pz - az
@@ -81,9 +81,21 @@ def segment_velocity(px, py, pz, ax, ay, az, bx, by, bz, core2):
     inv2 = 1.0 / math.sqrt(r2sq + _TINY_LEN2)
     dot = (r0x * r1x + r0y * r1y + r0z * r1z) * inv1 - (r0x * r2x + r0y * r2y + r0z * r2z) * inv2
     c2 = cx * cx + cy * cy + cz * cz
-    f = _INV_4PI * dot / (c2 + core2 * r0sq + _TINY_DEN)
+    f = dot / (c2 + core2 * r0sq + _TINY_DEN)
     if c2 <= _COLLINEAR * r0sq * (r1sq + r2sq):
         f = 0.0
+    return cx, cy, cz, f
+
+
+@njit(inline="always", **JIT_OPTIONS)
+def segment_velocity(px, py, pz, ax, ay, az, bx, by, bz, core2):
+    """Velocity induced at P by a unit-circulation straight segment A -> B (Katz & Plotkin eq. 10.115).
+
+    ``v = (r1 x r2) / (4 pi (|r1 x r2|^2 + r_c^2 |r0|^2)) * r0 . (r1/|r1| - r2/|r2|)``, with
+    r1 = P - A, r2 = P - B, r0 = B - A and core2 = r_c^2 (m^2).
+    """
+    cx, cy, cz, f = _biot_savart(px, py, pz, ax, ay, az, bx, by, bz, core2)
+    f *= _INV_4PI
     return cx * f, cy * f, cz * f
 
 
@@ -116,34 +128,34 @@ def induced_velocity(points, seg, core2, out):
         v = 0.0
         w = 0.0
         for s in range(n_seg):
-            r1x = px - ax[s]
-            r1y = py - ay[s]
-            r1z = pz - az[s]
-            r2x = px - bx[s]
-            r2y = py - by[s]
-            r2z = pz - bz[s]
-            cx = r1y * r2z - r1z * r2y
-            cy = r1z * r2x - r1x * r2z
-            cz = r1x * r2y - r1y * r2x
-            r0x = r1x - r2x
-            r0y = r1y - r2y
-            r0z = r1z - r2z
-            r0sq = r0x * r0x + r0y * r0y + r0z * r0z
-            r1sq = r1x * r1x + r1y * r1y + r1z * r1z
-            r2sq = r2x * r2x + r2y * r2y + r2z * r2z
-            inv1 = 1.0 / math.sqrt(r1sq + _TINY_LEN2)
-            inv2 = 1.0 / math.sqrt(r2sq + _TINY_LEN2)
-            dot = (r0x * r1x + r0y * r1y + r0z * r1z) * inv1 - (r0x * r2x + r0y * r2y + r0z * r2z) * inv2
-            c2 = cx * cx + cy * cy + cz * cz
-            f = gm[s] * dot / (c2 + core2 * r0sq + _TINY_DEN)
-            if c2 <= _COLLINEAR * r0sq * (r1sq + r2sq):
-                f = 0.0
+            cx, cy, cz, f = _biot_savart(px, py, pz, ax[s], ay[s], az[s], bx[s], by[s], bz[s], core2)
+            f *= gm[s]
             u += cx * f
             v += cy * f
             w += cz * f
         out[p, 0] += _INV_4PI * u
         out[p, 1] += _INV_4PI * v
         out[p, 2] += _INV_4PI * w
+
+
+@njit(**JIT_OPTIONS)
+def unit_segment_velocities(px, py, pz, seg, core2, out):
+    """Velocity at P induced by each segment of ``seg`` with unit circulation, out (3, S) (its
+    circulation row is ignored): the vectorised inner pass of the ring-influence kernels below."""
+    ax = seg[0]
+    ay = seg[1]
+    az = seg[2]
+    bx = seg[3]
+    by = seg[4]
+    bz = seg[5]
+    ox = out[0]
+    oy = out[1]
+    oz = out[2]
+    for s in range(seg.shape[1]):
+        u, v, w = segment_velocity(px, py, pz, ax[s], ay[s], az[s], bx[s], by[s], bz[s], core2)
+        ox[s] = u
+        oy[s] = v
+        oz[s] = w
 
 
 def lattice_segment_count(n_rows: int, n_cols: int) -> int:
@@ -349,20 +361,11 @@ def ring_induction_matrix(points, seg, ring_seg, ring_sign, core2, out):
     overwritten.
     """
     n_pts = points.shape[0]
-    n_seg = seg.shape[1]
     n_ring = ring_seg.shape[0]
     n_leg = ring_seg.shape[1]
-    unit = np.empty((n_seg, 3))
+    unit = np.empty((3, seg.shape[1]))
     for p in range(n_pts):
-        px = points[p, 0]
-        py = points[p, 1]
-        pz = points[p, 2]
-        for s in range(n_seg):
-            u, v, w = segment_velocity(px, py, pz, seg[0, s], seg[1, s], seg[2, s], seg[3, s], seg[4, s],
-                                       seg[5, s], core2)  # fmt: skip
-            unit[s, 0] = u
-            unit[s, 1] = v
-            unit[s, 2] = w
+        unit_segment_velocities(points[p, 0], points[p, 1], points[p, 2], seg, core2, unit)
         for r in range(n_ring):
             u = 0.0
             v = 0.0
@@ -370,9 +373,9 @@ def ring_induction_matrix(points, seg, ring_seg, ring_sign, core2, out):
             for leg in range(n_leg):
                 s = ring_seg[r, leg]
                 sg = ring_sign[r, leg]
-                u += sg * unit[s, 0]
-                v += sg * unit[s, 1]
-                w += sg * unit[s, 2]
+                u += sg * unit[0, s]
+                v += sg * unit[1, s]
+                w += sg * unit[2, s]
             out[p, 0, r] = u
             out[p, 1, r] = v
             out[p, 2, r] = w
@@ -383,48 +386,40 @@ def influence_matrix(verts, colloc, normals, core2, aic):
     """Normal-velocity influence of the bound rings on the collocation points.
 
     ``aic[k, l]`` = (velocity at collocation point k induced by ring l with unit circulation) . n_k,
-    rings numbered l = i * C + j (row-major, like ``gamma.ravel()``). Each unique segment is
-    evaluated once and scattered to its two rings.
+    rings numbered l = i * C + j (row-major, like ``gamma.ravel()``). Each unique segment of the
+    lattice (:func:`lattice_segments` order) is evaluated once per point and scattered to its two
+    rings with the lattice's incidence signs.
 
     :param verts: (R+1, C+1, 3) bound vertex lines; :param colloc: (K, 3); :param normals: (K, 3).
     :param core2: squared core radius (m^2); :param aic: (K, R*C) output, overwritten.
     """
     nr = verts.shape[0] - 1
     nc = verts.shape[1] - 1
-    nk = colloc.shape[0]
-    for k in range(nk):
-        px = colloc[k, 0]
-        py = colloc[k, 1]
-        pz = colloc[k, 2]
+    n_span = (nr + 1) * nc
+    seg = np.empty((7, n_span + nr * (nc + 1)))  # lattice_segment_count(nr, nc)
+    lattice_segments(verts, np.zeros((nr, nc)), seg)
+    unit = np.empty((3, seg.shape[1]))
+    for k in range(colloc.shape[0]):
+        unit_segment_velocities(colloc[k, 0], colloc[k, 1], colloc[k, 2], seg, core2, unit)
         nx = normals[k, 0]
         ny = normals[k, 1]
         nz = normals[k, 2]
         for l in range(nr * nc):
             aic[k, l] = 0.0
-        # spanwise segments, +Y: +1 for ring (i, j), -1 for ring (i-1, j)
+        # spanwise segment on line i (+Y): +1 for ring (i, j), -1 for ring (i-1, j)
         for i in range(nr + 1):
             for j in range(nc):
-                u, v, w = segment_velocity(
-                    px, py, pz,
-                    verts[i, j, 0], verts[i, j, 1], verts[i, j, 2],
-                    verts[i, j + 1, 0], verts[i, j + 1, 1], verts[i, j + 1, 2],
-                    core2,
-                )  # fmt: skip
-                vn = u * nx + v * ny + w * nz
+                s = i * nc + j
+                vn = unit[0, s] * nx + unit[1, s] * ny + unit[2, s] * nz
                 if i < nr:
                     aic[k, i * nc + j] += vn
                 if i > 0:
                     aic[k, (i - 1) * nc + j] -= vn
-        # streamwise segments, downstream: +1 for ring (i, j-1), -1 for ring (i, j)
+        # streamwise segment in row i (downstream): +1 for ring (i, j-1), -1 for ring (i, j)
         for i in range(nr):
             for j in range(nc + 1):
-                u, v, w = segment_velocity(
-                    px, py, pz,
-                    verts[i, j, 0], verts[i, j, 1], verts[i, j, 2],
-                    verts[i + 1, j, 0], verts[i + 1, j, 1], verts[i + 1, j, 2],
-                    core2,
-                )  # fmt: skip
-                vn = u * nx + v * ny + w * nz
+                s = n_span + i * (nc + 1) + j
+                vn = unit[0, s] * nx + unit[1, s] * ny + unit[2, s] * nz
                 if j > 0:
                     aic[k, i * nc + j - 1] += vn
                 if j < nc:

@@ -151,8 +151,7 @@ class Geometry:
 
 def _to_inertial(rot: np.ndarray, x: np.ndarray, y: np.ndarray, w: np.ndarray) -> np.ndarray:
     """R (x, y, w) for broadcastable x, y, w -> (..., 3)."""
-    x, y, w = np.broadcast_arrays(x, y, w)
-    out = np.empty(x.shape + (3,), dtype=np.float64)
+    out = np.empty(np.broadcast_shapes(x.shape, y.shape, w.shape) + (3,), dtype=np.float64)
     out[..., 0] = rot[0, 0] * x + rot[0, 2] * w
     out[..., 1] = y
     out[..., 2] = rot[2, 0] * x + rot[2, 2] * w

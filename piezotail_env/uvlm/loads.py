@@ -82,6 +82,13 @@ def segment_body_velocity(st: Stations, v_vert: np.ndarray) -> np.ndarray:
     return np.concatenate([span.reshape(-1, 3), stream.reshape(-1, 3)], axis=0)
 
 
+def _moment_sum(r: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """sum_i r_i x f_i for (n, 3) arrays, from the antisymmetric part of r^T f (one 3 x 3 product;
+    np.cross over the rows costs several times more for the lattice's few hundred legs)."""
+    m = r.T @ f
+    return np.array([m[1, 2] - m[2, 1], m[2, 0] - m[0, 2], m[0, 1] - m[1, 0]])
+
+
 def compute_loads(
     st: Stations,
     geom: Geometry,
@@ -114,8 +121,8 @@ def compute_loads(
     f_uns = (rho * geom.areas * doublet_rate)[:, None] * geom.load_normals
     mids = 0.5 * (seg_net[0:3] + seg_net[3:6]).T
     force = f_leg.sum(axis=0) + f_uns.sum(axis=0)
-    m_uns = np.cross(geom.load_pts, f_uns).sum(axis=0)
-    moment = np.cross(mids, f_leg).sum(axis=0) + m_uns
+    m_uns = _moment_sum(geom.load_pts, f_uns)
+    moment = _moment_sum(mids, f_leg) + m_uns
     fluid_power = -(np.einsum("sd,sd->", f_leg, v_body_mid) + np.einsum("kd,kd->", f_uns, v_body_col))
     input_power = -moment[1] * theta_dot
     thrust = -force[0]

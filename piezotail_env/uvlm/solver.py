@@ -205,7 +205,6 @@ class UVLMSolver:
         self.n_steps = 0
         self._geom_key = None
         self._geom = None
-        self._ainv = None
         self._wake_key = None
         self._wake_vel = None
         self._refresh_far = False
@@ -233,13 +232,12 @@ class UVLMSolver:
         return q
 
     def prepare(self, theta: float, q=None) -> Geometry:
-        """Geometry, influence matrix and its inverse at (theta, q); cached until they change."""
+        """Geometry and influence matrix at (theta, q); cached until they change."""
         q = self._q(q)
         key = (float(theta), q.tobytes())
         if key != self._geom_key:
             geom = build_geometry(self.stations, float(theta), q)
             influence_matrix(geom.verts, geom.colloc, geom.normals, self._core2, self._aic)
-            self._ainv = np.linalg.inv(self._aic)
             self._geom, self._geom_key, self._geom_q = geom, key, q
         return self._geom
 
@@ -380,9 +378,10 @@ class UVLMSolver:
         return b
 
     def circulation(self, b: np.ndarray) -> np.ndarray:
-        """Ring circulations (K,) (or (K, m) for m right-hand sides) on the inverted influence
-        matrix (one small LAPACK inverse per geometry, then a mat-vec per right-hand side)."""
-        return self._ainv @ b
+        """Ring circulations (K,) (or (K, m) for m right-hand sides) at the last :meth:`prepare`d
+        geometry: one LU solve of the influence matrix (LAPACK gesv; a third of the cost of
+        inverting it, and the geometry changes at every Newton iterate)."""
+        return np.linalg.solve(self._aic, b)
 
     def circulation_rate_of(self, gamma: np.ndarray) -> np.ndarray:
         """dGamma/dt at the new level from the stored history (BDF2 or backward Euler)."""
