@@ -129,9 +129,12 @@ class FluidJacobian:
         vel = v_wake_mid + np.einsum("sdk,k->sd", w, gamma) - v_body
         vel[:, 0] += sv.speed
         dvel = np.einsum("sdk,kn->sdn", w, g) - zb[None, :, None] * self.n_mid[:, None, :]
-        # z_B . (V x l) and z_B . (dV x l) = dV . (l x z_B)
-        vxl_z = np.cross(vel, lvec) @ zb
-        lxz = np.cross(lvec, zb)
+        # z_B . (V x l) = V . (l x z_B) and z_B . (dV x l) = dV . (l x z_B)
+        lxz = np.empty_like(lvec)
+        lxz[:, 0] = lvec[:, 1] * zb[2] - lvec[:, 2] * zb[1]
+        lxz[:, 1] = lvec[:, 2] * zb[0] - lvec[:, 0] * zb[2]
+        lxz[:, 2] = lvec[:, 0] * zb[1] - lvec[:, 1] * zb[0]
+        vxl_z = np.einsum("sd,sd->s", vel, lxz)
         dfz = rho * (dgam * vxl_z[:, None] + gnet[:, None] * np.einsum("sdn,sd->sn", dvel, lxz))
         j_kj = self.n_mid.T @ dfz
         return j_kj + j_uns
