@@ -60,6 +60,24 @@ def test_segment_velocity_vs_naive(core):
     np.testing.assert_allclose(got, ref, rtol=RTOL, atol=1e-13)
 
 
+@pytest.mark.parametrize("scale", [1e-5, 1.0, 1e3])
+def test_unit_segment_velocities_vs_naive_at_every_scale(scale):
+    """The vectorised per-point pass (one division per evaluation) equals the textbook law for
+    lattices from 10 um to 1 km, including points at a segment's ends and on its line (zero)."""
+    rng = np.random.default_rng(3)
+    seg = np.zeros((7, 40))
+    seg[:6] = scale * rng.standard_normal((6, 40))
+    core = 0.01 * scale
+    pts = [scale * rng.standard_normal(3) for _ in range(20)]
+    pts += [seg[0:3, 5].copy(), seg[3:6, 7].copy(), 0.5 * (seg[0:3, 9] + seg[3:6, 9])]
+    for rc in (0.0, core):
+        for p in pts:
+            out = np.empty((3, 40))
+            K.unit_segment_velocities(*p, seg, rc**2, out)
+            ref = np.array([naive.segment_velocity(p, seg[0:3, s], seg[3:6, s], 1.0, rc) for s in range(40)])
+            np.testing.assert_allclose(out.T, ref, rtol=RTOL, atol=1e-12 / scale)
+
+
 @pytest.mark.parametrize("core", [0.0, 0.03])
 def test_lattice_velocity_vs_naive(core):
     rng = np.random.default_rng(2)
