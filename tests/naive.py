@@ -132,3 +132,40 @@ def lumped_vortex_2d_pitch(
     lift = np.array(lift[-steps_per_period:])
     times = np.array(times[-steps_per_period:])
     return 2 * np.mean(lift * np.exp(-1j * om * times)) / (-1j * amp) / 0.5
+
+
+def build_geometry(st, theta, q):
+    """The lattice geometry point by point (dict of the ``Geometry`` arrays): body points
+    (x, y, w(x)) and body normals (-w', 0, 1)/|.| rotated by R_y(theta), with every w and w' from
+    its own interpolation rows."""
+    rot = rotation_y(theta)
+    q = np.asarray(q, dtype=float)
+
+    def w_of(rows):
+        return rows @ q if st.n_dof else np.zeros(rows.shape[0])
+
+    w_vert, w_col, s_col = w_of(st.n_vert), w_of(st.n_col), w_of(st.dn_col)
+    w_pan, w_ld, s_ld = w_of(st.n_panel), w_of(st.n_load), w_of(st.dn_load)
+    z_body = rot @ np.array([0.0, 0.0, 1.0])
+    verts = np.array([[rot @ [x, y, w_vert[i]] for y in st.y_vert] for i, x in enumerate(st.x_vert)])
+    colloc, normals, load_pts, load_normals, areas, bn_q = [], [], [], [], [], []
+    for i in range(st.nx):
+        n_i = rot @ (np.array([-s_col[i], 0.0, 1.0]) / np.sqrt(1.0 + s_col[i] ** 2))
+        l_i = rot @ (np.array([-s_ld[i], 0.0, 1.0]) / np.sqrt(1.0 + s_ld[i] ** 2))
+        a_i = st.dy * np.hypot(st.x_panel[i + 1] - st.x_panel[i], w_pan[i + 1] - w_pan[i])
+        for y in st.y_mid:
+            colloc.append(rot @ [st.x_col[i], y, w_col[i]])
+            load_pts.append(rot @ [st.x_load[i], y, w_ld[i]])
+            normals.append(n_i)
+            load_normals.append(l_i)
+            areas.append(a_i)
+            bn_q.append((z_body @ n_i) * st.n_col[i] if st.n_dof else np.zeros(0))
+    colloc = np.array(colloc)
+    normals = np.array(normals)
+    r_cross = np.cross([0.0, 1.0, 0.0], colloc)
+    return {
+        "verts": verts, "colloc": colloc, "normals": normals, "areas": np.array(areas),
+        "load_pts": np.array(load_pts), "load_normals": np.array(load_normals),
+        "r_col_cross": r_cross, "bn_theta": np.einsum("kd,kd->k", r_cross, normals),
+        "bn_q": np.array(bn_q).reshape(len(colloc), st.n_dof), "z_body": z_body,
+    }  # fmt: skip

@@ -174,6 +174,23 @@ def test_influence_matrix_matches_naive():
     np.testing.assert_allclose(s.influence(), ref, rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.parametrize("rigid", [True, False])
+def test_geometry_kernel_matches_the_point_by_point_twin(rigid):
+    """build_geometry (one stacked product + the numba kernel) = the lattice rotated point by
+    point, for a deflected tail (w up to 2 mm, slopes up to 0.1) at several pitch angles."""
+    cfg = TailConfig(rigid=rigid)
+    s = UVLMSolver(cfg)
+    rng = np.random.default_rng(4)
+    for theta in (0.0, 0.21, -0.35):
+        q = np.zeros(s.n_dof)
+        q[0::2] = 2e-3 * rng.standard_normal(s.n_dof // 2)
+        q[1::2] = 0.1 * rng.standard_normal(s.n_dof // 2)
+        g = s.prepare(theta, q)
+        ref = naive.build_geometry(s.stations, theta, q)
+        for name, want in ref.items():
+            np.testing.assert_allclose(getattr(g, name), want, rtol=1e-13, atol=1e-15, err_msg=name)
+
+
 def test_geometry_rotation_convention():
     cfg = TailConfig(rigid=True)
     s = UVLMSolver(cfg)

@@ -40,6 +40,7 @@ __all__ = [
     "influence_matrix",
     "ring_induction_matrix",
     "leg_forces",
+    "lattice_geometry",
 ]
 
 #: All numba flags of the package, in one place. ``fastmath`` lets LLVM vectorise the Biot-Savart
@@ -448,3 +449,74 @@ def leg_forces(seg, vel, rho, out):
         out[s, 0] = g * (vy * lz - vz * ly)
         out[s, 1] = g * (vz * lx - vx * lz)
         out[s, 2] = g * (vx * ly - vy * lx)
+
+
+@njit(**JIT_OPTIONS)
+def lattice_geometry(cos_t, sin_t, x_vert, y_vert, x_col, y_mid, x_load, dx_panel, dy, w, n_col, verts,
+                     colloc, normals, areas, load_pts, load_normals, r_cross, bn_theta, bn_q):  # fmt: skip
+    """Inertial lattice of the pitched, deflected plate (``lattice.build_geometry``; conventions in
+    ``lattice``'s docstring): a body point (x, y, w) maps to R_y(theta) (x, y, w), a body normal
+    (-w', 0, 1) / sqrt(1 + w'^2) to R_y(theta) of it.
+
+    :param cos_t, sin_t: cos and sin of the pitch theta.
+    :param x_vert, y_vert, x_col, y_mid, x_load: the stations (m), see ``lattice.Stations``.
+    :param dx_panel: (nx,) panel lengths along x (m); :param dy: panel span (m).
+    :param w: the stacked deflections and slopes at the stations, ``Stations.n_stack @ q``: w at
+        x_vert (nx+1), w and w' at x_col (2 nx), w at the panel edges (nx+1), w and w' at x_load
+        (2 nx), in that order.
+    :param n_col: (nx, n_dof) interpolation rows of w at x_col.
+    :param verts, colloc, normals, areas, load_pts, load_normals, r_cross, bn_theta, bn_q: the
+        ``Geometry`` arrays, overwritten (bn_q (K, n_dof) = ((R z) . n) N_col).
+    """
+    nx = x_col.shape[0]
+    ny = y_mid.shape[0]
+    o_col = nx + 1
+    o_pan = 3 * nx + 1
+    o_ld = 4 * nx + 2
+    for i in range(nx + 1):
+        for j in range(ny + 1):
+            verts[i, j, 0] = cos_t * x_vert[i] + sin_t * w[i]
+            verts[i, j, 1] = y_vert[j]
+            verts[i, j, 2] = -sin_t * x_vert[i] + cos_t * w[i]
+    n_dof = n_col.shape[1]
+    for i in range(nx):
+        wc = w[o_col + i]
+        sc = w[o_col + nx + i]
+        inv = 1.0 / math.sqrt(1.0 + sc * sc)
+        nbx = -sc * inv
+        nbz = inv
+        n0 = cos_t * nbx + sin_t * nbz
+        n2 = -sin_t * nbx + cos_t * nbz
+        zn = sin_t * n0 + cos_t * n2  # (R z) . n
+        wl = w[o_ld + i]
+        sl = w[o_ld + nx + i]
+        inv_l = 1.0 / math.sqrt(1.0 + sl * sl)
+        l0 = cos_t * (-sl * inv_l) + sin_t * inv_l
+        l2 = -sin_t * (-sl * inv_l) + cos_t * inv_l
+        dw = w[o_pan + i + 1] - w[o_pan + i]
+        area = dy * math.sqrt(dx_panel[i] * dx_panel[i] + dw * dw)
+        cx = cos_t * x_col[i] + sin_t * wc
+        cz = -sin_t * x_col[i] + cos_t * wc
+        lx = cos_t * x_load[i] + sin_t * wl
+        lz = -sin_t * x_load[i] + cos_t * wl
+        for j in range(ny):
+            k = i * ny + j
+            colloc[k, 0] = cx
+            colloc[k, 1] = y_mid[j]
+            colloc[k, 2] = cz
+            normals[k, 0] = n0
+            normals[k, 1] = 0.0
+            normals[k, 2] = n2
+            load_pts[k, 0] = lx
+            load_pts[k, 1] = y_mid[j]
+            load_pts[k, 2] = lz
+            load_normals[k, 0] = l0
+            load_normals[k, 1] = 0.0
+            load_normals[k, 2] = l2
+            areas[k] = area
+            r_cross[k, 0] = cz  # Y x r = (r_z, 0, -r_x)
+            r_cross[k, 1] = 0.0
+            r_cross[k, 2] = -cx
+            bn_theta[k] = cz * n0 - cx * n2
+            for d in range(n_dof):
+                bn_q[k, d] = zn * n_col[i, d]

@@ -29,6 +29,7 @@ import numpy as np
 
 from piezotail_env.config import TailConfig
 from piezotail_env.structure import interpolation_matrices
+from piezotail_env.uvlm.kernels import lattice_geometry
 
 __all__ = ["Stations", "Geometry", "build_stations", "build_geometry", "rotation_y"]
 
@@ -64,6 +65,8 @@ class Stations:
     :ivar n_vert, n_col, dn_col, n_panel, n_load, dn_load: interpolation rows (stations, n_dof) of
         w (w' for dn).
     :ivar n_dof: beam degrees of freedom (0 for a rigid plate).
+    :ivar n_stack: (6 nx + 2, n_dof) the rows n_vert, n_col, dn_col, n_panel, n_load,
+        dn_load stacked, so that one product gives every w and w' of a geometry.
     """
 
     nx: int
@@ -82,6 +85,7 @@ class Stations:
     n_load: np.ndarray
     dn_load: np.ndarray
     n_dof: int
+    n_stack: np.ndarray
 
 
 def build_stations(
@@ -118,6 +122,7 @@ def build_stations(
         nx=nx, ny=ny, x_vert=x_vert, y_vert=y_vert, x_col=x_col, y_mid=y_mid, x_panel=x_panel,
         dy=dy, n_vert=n_vert, n_col=n_col, dn_col=dn_col, n_panel=n_panel,
         x_load=x_load, n_load=n_load, dn_load=dn_load, n_dof=n_dof,
+        n_stack=np.ascontiguousarray(np.concatenate([n_vert, n_col, dn_col, n_panel, n_load, dn_load])),
     )  # fmt: skip
 
 
@@ -149,15 +154,6 @@ class Geometry:
     bn_q: np.ndarray
 
 
-def _to_inertial(rot: np.ndarray, x: np.ndarray, y: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """R (x, y, w) for broadcastable x, y, w -> (..., 3)."""
-    out = np.empty(np.broadcast_shapes(x.shape, y.shape, w.shape) + (3,), dtype=np.float64)
-    out[..., 0] = rot[0, 0] * x + rot[0, 2] * w
-    out[..., 1] = y
-    out[..., 2] = rot[2, 0] * x + rot[2, 2] * w
-    return out
-
-
 def y_cross(r: np.ndarray) -> np.ndarray:
     """Y x r for (..., 3) arrays: (r_z, 0, -r_x)."""
     out = np.zeros_like(r)
@@ -166,53 +162,29 @@ def y_cross(r: np.ndarray) -> np.ndarray:
     return out
 
 
-def _normals(slope: np.ndarray) -> np.ndarray:
-    """Body-frame unit normals (-w', 0, 1) / sqrt(1 + w'^2), (n, 3)."""
-    inv = 1.0 / np.sqrt(1.0 + slope**2)
-    nb = np.zeros((slope.size, 3))
-    nb[:, 0] = -slope * inv
-    nb[:, 2] = inv
-    return nb
-
-
 def build_geometry(st: Stations, theta: float, q: np.ndarray) -> Geometry:
-    """Lattice geometry at pitch theta (rad) and beam DOFs q (m, rad), shape (n_dof,)."""
+    """Lattice geometry at pitch theta (rad) and beam DOFs q (m, rad), shape (n_dof,): one product
+    for every w and w' at the stations, then the numba kernel ``kernels.lattice_geometry``
+    (its numpy twin is ``tests/naive.py::build_geometry``)."""
+    nx, ny, k = st.nx, st.ny, st.nx * st.ny
     rot = rotation_y(theta)
-    if st.n_dof:
-        w_vert = st.n_vert @ q
-        w_col = st.n_col @ q
-        s_col = st.dn_col @ q
-        w_pan = st.n_panel @ q
-        w_ld = st.n_load @ q
-        s_ld = st.dn_load @ q
-    else:
-        w_ld = np.zeros(st.nx)
-        s_ld = np.zeros(st.nx)
-        w_vert = np.zeros(st.nx + 1)
-        w_col = np.zeros(st.nx)
-        s_col = np.zeros(st.nx)
-        w_pan = np.zeros(st.nx + 1)
-    verts = _to_inertial(rot, st.x_vert[:, None], st.y_vert[None, :], w_vert[:, None])
-    colloc = _to_inertial(rot, st.x_col[:, None], st.y_mid[None, :], w_col[:, None]).reshape(-1, 3)
-    n_rows = _normals(s_col) @ rot.T  # (nx, 3) inertial normals, same along the span
-    normals = np.repeat(n_rows, st.ny, axis=0)
-    load_pts = _to_inertial(rot, st.x_load[:, None], st.y_mid[None, :], w_ld[:, None]).reshape(-1, 3)
-    load_normals = np.repeat(_normals(s_ld) @ rot.T, st.ny, axis=0)
-    dxp = np.diff(st.x_panel)
-    dwp = np.diff(w_pan)
-    areas = np.repeat(st.dy * np.sqrt(dxp**2 + dwp**2), st.ny)
-    r_cross = y_cross(colloc)
-    bn_theta = np.einsum("kd,kd->k", r_cross, normals)
-    z_body = rot[:, 2].copy()
-    if st.n_dof:
-        zn = np.repeat(n_rows @ z_body, st.ny)  # (R z) . n per collocation point
-        bn_q = zn[:, None] * np.repeat(st.n_col, st.ny, axis=0)
-    else:
-        bn_q = np.zeros((st.nx * st.ny, 0))
+    w = st.n_stack @ q if st.n_dof else np.zeros(6 * nx + 2)
+    verts = np.empty((nx + 1, ny + 1, 3))
+    colloc = np.empty((k, 3))
+    normals = np.empty((k, 3))
+    areas = np.empty(k)
+    load_pts = np.empty((k, 3))
+    load_normals = np.empty((k, 3))
+    r_cross = np.empty((k, 3))
+    bn_theta = np.empty(k)
+    bn_q = np.empty((k, st.n_dof))
+    n_col = st.n_col if st.n_dof else np.zeros((nx, 0))
+    lattice_geometry(rot[0, 0], rot[0, 2], st.x_vert, st.y_vert, st.x_col, st.y_mid, st.x_load,
+                     np.diff(st.x_panel), st.dy, w, n_col, verts, colloc, normals, areas,
+                     load_pts, load_normals, r_cross, bn_theta, bn_q)  # fmt: skip
     return Geometry(
-        theta=float(theta), rot=rot, z_body=z_body, verts=np.ascontiguousarray(verts),
-        colloc=np.ascontiguousarray(colloc), normals=np.ascontiguousarray(normals), areas=areas,
-        load_pts=load_pts, load_normals=load_normals,
+        theta=float(theta), rot=rot, z_body=rot[:, 2].copy(), verts=verts, colloc=colloc,
+        normals=normals, areas=areas, load_pts=load_pts, load_normals=load_normals,
         r_col_cross=r_cross, bn_theta=bn_theta, bn_q=bn_q,
     )  # fmt: skip
 
