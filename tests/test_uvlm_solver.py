@@ -191,6 +191,41 @@ def test_geometry_kernel_matches_the_point_by_point_twin(rigid):
             np.testing.assert_allclose(getattr(g, name), want, rtol=1e-13, atol=1e-15, err_msg=name)
 
 
+@pytest.mark.parametrize("ny", [5, 6])
+def test_span_mirror_maps_each_body_point_to_its_image(ny):
+    cfg = TailConfig(n_spanwise=ny)
+    s = UVLMSolver(cfg)
+    g = s.prepare(0.3, 1e-3 * np.ones(s.n_dof))
+    mids = s._bound_midpoints(g)
+    for pts, m in ((g.colloc, s._mirror_col), (mids, s._mirror_mid)):
+        # every point is an evaluated one, or the image (x, -y, z) of one
+        rebuilt = pts[m.evaluated][m.source] * np.c_[np.ones_like(m.sign_v), m.sign_v, np.ones_like(m.sign_v)]
+        np.testing.assert_allclose(rebuilt, pts, atol=1e-15)
+        assert np.all(pts[m.evaluated, 1] <= 1e-12)
+        assert m.evaluated.size == (pts.shape[0] + np.sum(np.abs(pts[:, 1]) < 1e-12)) // 2
+
+
+@pytest.mark.parametrize("ny,wake", [(5, "prescribed"), (6, "prescribed"), (6, "free")])
+def test_span_symmetry_changes_nothing_but_round_off(ny, wake):
+    """Half the body points evaluated and mirrored = every point evaluated, over 40 steps of a
+    pitching, bending tail (the wake, bound circulation and loads stay symmetric)."""
+    cfg = TailConfig(n_spanwise=ny)
+    dt = default_time_step(cfg, 6.0)
+    runs = []
+    for sym in (True, False):
+        s = UVLMSolver(cfg, dt, wake=wake, span_symmetry=sym)
+        out = []
+        for n in range(1, 41):
+            t = n * dt
+            shape = np.linspace(0.0, 1.0, s.n_dof)
+            q, q_dot = 2e-3 * math.sin(40.0 * t) * shape, 0.08 * math.cos(40.0 * t) * shape
+            r = s.step(0.14 * math.sin(40.0 * t), 5.6 * math.cos(40.0 * t), q, q_dot)
+            out.append(np.concatenate([r.force_n, r.moment_root_n_m, r.generalized_force,
+                                       r.bound_circulation.ravel(), r.panel_forces_n.ravel()]))  # fmt: skip
+        runs.append(np.array(out))
+    np.testing.assert_allclose(runs[0], runs[1], rtol=1e-10, atol=1e-12 * np.abs(runs[1]).max())
+
+
 def test_geometry_rotation_convention():
     cfg = TailConfig(rigid=True)
     s = UVLMSolver(cfg)

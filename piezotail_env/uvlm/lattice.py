@@ -29,9 +29,9 @@ import numpy as np
 
 from piezotail_env.config import TailConfig
 from piezotail_env.structure import interpolation_matrices
-from piezotail_env.uvlm.kernels import lattice_geometry
+from piezotail_env.uvlm.kernels import induced_velocity, lattice_geometry
 
-__all__ = ["Stations", "Geometry", "build_stations", "build_geometry", "rotation_y"]
+__all__ = ["Stations", "Geometry", "SpanMirror", "build_stations", "build_geometry", "rotation_y"]
 
 
 def rotation_y(theta: float) -> np.ndarray:
@@ -187,6 +187,54 @@ def build_geometry(st: Stations, theta: float, q: np.ndarray) -> Geometry:
         normals=normals, areas=areas, load_pts=load_pts, load_normals=load_normals,
         r_col_cross=r_cross, bn_theta=bn_theta, bn_q=bn_q,
     )  # fmt: skip
+
+
+class SpanMirror:
+    """Mirror symmetry of a point set about the plane y = 0: evaluate an induced velocity at about
+    half of the points and mirror it, (u, v, w)(x, -y, z) = (u, -v, w)(x, y, z).
+
+    Exact whenever the vortex system is symmetric about y = 0, which the model guarantees: the
+    lattice stations are symmetric, the deflection w(x) and the pitch about Y do not depend on y,
+    so the bound circulation, the shed rows and (prescribed or free) the wake stay symmetric.
+
+    :param mirror: (P,) int, the index of each point's mirror image (its own index on y = 0).
+    """
+
+    def __init__(self, mirror: np.ndarray) -> None:
+        mirror = np.asarray(mirror, dtype=np.int64)
+        p = np.arange(mirror.size)
+        if not np.array_equal(mirror[mirror], p):
+            raise ValueError("mirror must be an involution (the mirror of a mirror is the point)")
+        #: points evaluated (each pair's first member, and the points on y = 0)
+        self.evaluated = np.flatnonzero(p <= mirror)
+        pos = np.empty(mirror.size, dtype=np.int64)
+        pos[self.evaluated] = np.arange(self.evaluated.size)
+        #: for each point, the row of the evaluated half that gives its velocity
+        self.source = pos[np.minimum(p, mirror)]
+        #: +1 for evaluated points, -1 for mirrored ones (the sign of v)
+        self.sign_v = np.where(p <= mirror, 1.0, -1.0)
+
+    def add_induced(self, points: np.ndarray, seg: np.ndarray, core2: float, out: np.ndarray) -> None:
+        """``out += `` the velocity of ``seg`` at ``points`` (``kernels.induced_velocity``), from
+        the evaluated half only."""
+        half = np.zeros((self.evaluated.size, 3))
+        induced_velocity(np.ascontiguousarray(points[self.evaluated]), seg, core2, half)
+        full = half[self.source]
+        out[:, 0] += full[:, 0]
+        out[:, 1] += self.sign_v * full[:, 1]
+        out[:, 2] += full[:, 2]
+
+
+def lattice_mirrors(nx: int, ny: int) -> tuple[np.ndarray, np.ndarray]:
+    """Mirror indices of the collocation points (K,) and of the bound legs' midpoints (S_b,), in
+    the orders of ``Geometry.colloc`` and ``kernels.lattice_segments``."""
+    i, j = np.divmod(np.arange(nx * ny), ny)
+    col = i * ny + (ny - 1 - j)
+    i, j = np.divmod(np.arange((nx + 1) * ny), ny)
+    span = i * ny + (ny - 1 - j)
+    i, j = np.divmod(np.arange(nx * (ny + 1)), ny + 1)
+    stream = (nx + 1) * ny + i * (ny + 1) + (ny - j)
+    return col, np.concatenate([span, stream])
 
 
 def vertex_velocity(st: Stations, geom: Geometry, theta_dot: float, q_dot: np.ndarray) -> np.ndarray:

@@ -28,8 +28,10 @@ from piezotail_env.uvlm.kernels import (
 )
 from piezotail_env.uvlm.lattice import (
     Geometry,
+    SpanMirror,
     build_geometry,
     build_stations,
+    lattice_mirrors,
     load_point_velocity,
     vertex_velocity,
 )
@@ -110,6 +112,11 @@ class UVLMSolver:
         collocation point long (:class:`~piezotail_env.uvlm.wake.WakeBuffer`; the stored wake is
         unchanged). 0 (default) = exact; prescribed wake only. Error ~ coarsening^2
         (docs/medium.md).
+    :param span_symmetry: evaluate the induced velocities on the body (wake and bound lattice, at
+        the collocation points and the legs' midpoints) at the points with y <= 0 only and mirror
+        them (:class:`~piezotail_env.uvlm.lattice.SpanMirror`): exact, because the model's vortex
+        system is symmetric about y = 0, and half the Biot-Savart work. False evaluates every point
+        (for checking; the results agree to round-off, tested).
     """
 
     def __init__(
@@ -129,6 +136,7 @@ class UVLMSolver:
         near_wake_lumping: bool = False,
         near_wake_panels: int = 3,
         far_wake_coarsening: float = 0.0,
+        span_symmetry: bool = True,
     ) -> None:
         if wake not in ("prescribed", "free"):
             raise ValueError(f"wake must be 'prescribed' or 'free', got {wake!r}")
@@ -194,6 +202,11 @@ class UVLMSolver:
         self.wake = WakeBuffer(cap, self.ny, self.far_wake_coarsening, self.speed * dt, offset)
         self._n_seg_b = lattice_segment_count(self.nx, self.ny)
         self._aic = np.zeros((self.n_panels, self.n_panels))
+        self.span_symmetry = bool(span_symmetry)
+        self._mirror_col = self._mirror_mid = None
+        if self.span_symmetry:
+            col, mid = lattice_mirrors(self.nx, self.ny)
+            self._mirror_col, self._mirror_mid = SpanMirror(col), SpanMirror(mid)
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -330,15 +343,22 @@ class UVLMSolver:
             v_col = np.zeros((self.n_panels, 3))
             v_mid = np.zeros((self._n_seg_b, 3))
             if far.shape[1]:
-                induced_velocity(geom.colloc, far, self._core2, v_col)
-                induced_velocity(mids, far, self._core2, v_mid)
+                self._add_induced(geom.colloc, self._mirror_col, far, v_col)
+                self._add_induced(mids, self._mirror_mid, far, v_mid)
             self._wake_vel, self._wake_key = (v_col, v_mid), far_key
         v_col = self._wake_vel[0].copy()
         v_mid = self._wake_vel[1].copy()
         if near.shape[1]:
-            induced_velocity(geom.colloc, near, self._core2, v_col)
-            induced_velocity(mids, near, self._core2, v_mid)
+            self._add_induced(geom.colloc, self._mirror_col, near, v_col)
+            self._add_induced(mids, self._mirror_mid, near, v_mid)
         return v_col, v_mid
+
+    def _add_induced(self, points: np.ndarray, mirror, seg: np.ndarray, out: np.ndarray) -> None:
+        """out += velocity of ``seg`` at the body ``points`` (half of them with span symmetry)."""
+        if mirror is None:
+            induced_velocity(points, seg, self._core2, out)
+        else:
+            mirror.add_induced(points, seg, self._core2, out)
 
     def refresh_wake_velocity(self) -> None:
         """Re-evaluate the far wake's induced velocity at the geometry of the next :meth:`solve`
@@ -422,7 +442,7 @@ class UVLMSolver:
         vel = np.ascontiguousarray(mids) * 0.0
         vel[:, 0] = self.speed
         vel += v_wake_mid
-        induced_velocity(np.ascontiguousarray(mids), seg, self._core2, vel)
+        self._add_induced(np.ascontiguousarray(mids), self._mirror_mid, seg, vel)
         v_vert = vertex_velocity(self.stations, geom, theta_dot, q_dot)
         v_mid = segment_body_velocity(self.stations, v_vert)
         vel -= v_mid
