@@ -127,9 +127,9 @@ def build_parser() -> argparse.ArgumentParser:
         default="reference",
         help="'reference' = nonlinear UVLM, strongly coupled (default); 'medium' = the same model "
         "with a coarsened far wake and a looser Newton tolerance, within ~1-2%% of the "
-        "reference and 2-7x faster (docs/medium.md); 'fast' = linearised frozen-wake model, ~1000x faster, "
-        "exact to first order, overstates the in-water resonance at large amplitude (trust map in "
-        "docs/fast.md)",
+        "reference and 2.5-7x faster (docs/medium.md); 'fast' = linearised frozen-wake model, "
+        "~500-1500x faster, exact to first order, overstates the in-water resonance at large "
+        "amplitude (trust map in docs/fast.md)",
     )
     s.add_argument(
         "--dt",

@@ -16,7 +16,7 @@ from piezotail_env.kinematics import PitchController
 
 __all__ = ["PiezoTailEnv", "FIDELITIES", "TASKS"]
 
-#: "fast" (default): the linearised frozen-wake model of piezotail_env.fast, ~1000x faster than
+#: "fast" (default): the linearised frozen-wake model of piezotail_env.fast, ~500-1500x faster than
 #: "reference" (the nonlinear UVLM, strongly coupled); exact to first order in the amplitude, it
 #: overstates the in-water resonance at 8 deg (docs/fast.md): validate designs on "reference".
 FIDELITIES = ("fast", "medium", "reference")
@@ -115,7 +115,7 @@ class PiezoTailEnv(gym.Env):
     ``task`` ("tradeoff"), ``fidelity`` ("fast": the linearised frozen-wake UVLM, ~500 env steps/s
     per core, exact to first order but overstating the in-water resonance at large amplitude, see
     docs/fast.md; "medium": the nonlinear UVLM with a coarsened far wake and a looser Newton
-    tolerance, within ~1-2 % of the reference, 2-7x faster than it, docs/medium.md; "reference":
+    tolerance, within ~1-2 % of the reference, 2.5-7x faster than it, docs/medium.md; "reference":
     the nonlinear UVLM, about one env step per second), ``config`` (a
     TailConfig or a dict of
     TailConfig fields), ``cycles_per_step`` (1.0), ``transition_cycles`` (0.5), ``spin_up_cycles``

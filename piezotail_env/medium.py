@@ -16,8 +16,8 @@ with ``fluid="uvlm"``), with two numerical settings changed, each with its conve
 
 Unlike the ``fast`` fidelity it keeps every geometric nonlinearity (the deflected, rotated lattice,
 exact normals, the wake at its shed positions), so it follows the reference at the large amplitudes
-where the linearised model overstates the in-water resonance. It is 2-7x cheaper than the
-reference at the default 3-chord wake (more with longer wakes or finer time steps) and ~400x dearer
+where the linearised model overstates the in-water resonance. It is 2.5-7x cheaper than the
+reference at the default 3-chord wake (more with longer wakes or finer time steps) and ~150x dearer
 than the fast model (docs/performance.md).
 """
 

@@ -368,8 +368,8 @@ def simulate(
     :param wake: UVLM wake convection, "prescribed" (with the free stream, default) or "free".
     :param fidelity: "reference" (the nonlinear UVLM, strongly coupled), "medium" (the same model
         with a coarsened far wake and a looser Newton tolerance, :mod:`piezotail_env.medium`, within
-        ~1-2 % of the reference and 2-7x faster; docs/medium.md) or "fast" (the linearised
-        frozen-wake model of :mod:`piezotail_env.fast`, ~1000x faster, exact to first order but
+        ~1-2 % of the reference and 2.5-7x faster; docs/medium.md) or "fast" (the linearised
+        frozen-wake model of :mod:`piezotail_env.fast`, ~500-1500x faster, exact to first order but
         overstating the in-water resonance at large amplitude, k ~ 4-9; trust map in docs/fast.md).
     :param dt: time step (s); default :func:`default_time_step`. At most a quarter period.
     :param average_cycles: how many final full cycles :meth:`SimulationResult.summary` averages.
