@@ -205,15 +205,20 @@ def test_span_mirror_maps_each_body_point_to_its_image(ny):
         assert m.evaluated.size == (pts.shape[0] + np.sum(np.abs(pts[:, 1]) < 1e-12)) // 2
 
 
-@pytest.mark.parametrize("ny,wake", [(5, "prescribed"), (6, "prescribed"), (6, "free")])
-def test_span_symmetry_changes_nothing_but_round_off(ny, wake):
+@pytest.mark.parametrize(
+    "ny,opts",
+    [(5, {}), (6, {}), (6, {"wake": "free"}), (5, {"far_wake_coarsening": 0.1}),
+     (6, {"near_wake_lumping": True})],
+)  # fmt: skip
+def test_span_symmetry_changes_nothing_but_round_off(ny, opts):
     """Half the body points evaluated and mirrored = every point evaluated, over 40 steps of a
-    pitching, bending tail (the wake, bound circulation and loads stay symmetric)."""
+    pitching, bending tail (the wake, bound circulation and loads stay symmetric), with the
+    prescribed, free, coarsened (medium) and lumped near wakes."""
     cfg = TailConfig(n_spanwise=ny)
-    dt = default_time_step(cfg, 6.0)
+    dt = default_time_step(cfg, 2.0 if opts.get("near_wake_lumping") else 6.0)
     runs = []
     for sym in (True, False):
-        s = UVLMSolver(cfg, dt, wake=wake, span_symmetry=sym)
+        s = UVLMSolver(cfg, dt, span_symmetry=sym, **opts)
         out = []
         for n in range(1, 41):
             t = n * dt
