@@ -1,5 +1,5 @@
 """Numba kernels of the UVLM: Biot-Savart of straight vortex segments, lattice -> segment lists,
-influence matrix, Kutta-Joukowski leg forces.
+influence matrix, Kutta-Joukowski leg forces, the lattice geometry of the pitched, deflected plate.
 
 Every kernel takes explicit flat arrays (structure of arrays where it matters for the inner loop)
 and writes into caller-owned outputs; there is no Python object per panel. All numba options live
