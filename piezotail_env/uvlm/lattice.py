@@ -168,7 +168,7 @@ def build_geometry(st: Stations, theta: float, q: np.ndarray) -> Geometry:
     (its numpy twin is ``tests/naive.py::build_geometry``)."""
     nx, ny, k = st.nx, st.ny, st.nx * st.ny
     rot = rotation_y(theta)
-    w = st.n_stack @ q if st.n_dof else np.zeros(6 * nx + 2)
+    w = st.n_stack @ q  # (6 nx + 2,); zeros for a rigid plate (n_dof = 0)
     verts = np.empty((nx + 1, ny + 1, 3))
     colloc = np.empty((k, 3))
     normals = np.empty((k, 3))
@@ -178,9 +178,8 @@ def build_geometry(st: Stations, theta: float, q: np.ndarray) -> Geometry:
     r_cross = np.empty((k, 3))
     bn_theta = np.empty(k)
     bn_q = np.empty((k, st.n_dof))
-    n_col = st.n_col if st.n_dof else np.zeros((nx, 0))
     lattice_geometry(rot[0, 0], rot[0, 2], st.x_vert, st.y_vert, st.x_col, st.y_mid, st.x_load,
-                     np.diff(st.x_panel), st.dy, w, n_col, verts, colloc, normals, areas,
+                     np.diff(st.x_panel), st.dy, w, st.n_col, verts, colloc, normals, areas,
                      load_pts, load_normals, r_cross, bn_theta, bn_q)  # fmt: skip
     return Geometry(
         theta=float(theta), rot=rot, z_body=rot[:, 2].copy(), verts=verts, colloc=colloc,
