@@ -26,6 +26,7 @@ from agents.checkpoints import load_model, load_run_config, load_vec_normalize, 
 from agents.cli_utils import deep_merge, jsonable, parse_kv_pairs
 from agents.envs import DEFAULT_ENV_ID, make_env
 from agents.rollout import STEP_KEYS, Episode, run_episode, summarize_episode
+from piezotail_env.tasks import TASKS
 
 __all__ = [
     "SB3Policy",
@@ -242,7 +243,7 @@ def learning_curve(run_dir: str | Path) -> dict[str, np.ndarray]:
                     if row.get("eval/mean_reward") and row.get("time/total_timesteps"):
                         ex.append(float(row["time/total_timesteps"]))
                         ey.append(float(row["eval/mean_reward"]))
-    cat = (lambda a: np.concatenate(a) if a else np.zeros(0))  # noqa: E731
+    cat = lambda a: np.concatenate(a) if a else np.zeros(0)  # noqa: E731
     return {"train_timesteps": cat(xs), "train_returns": cat(ys), "eval_timesteps": np.array(ex),
             "eval_returns": np.array(ey)}  # fmt: skip
 
@@ -334,37 +335,91 @@ def build_parser() -> argparse.ArgumentParser:
         "python -m agents.evaluate runs/t0 --baseline constant --out runs/t0/eval_constant (the run's env "
         "settings, the best constant command of a grid). Loading a model unpickles it: trusted files only.",
     )
-    p.add_argument("model", nargs="?", type=Path, default=None, metavar="MODEL_DIR",
-                   help="run folder, best/ folder or model .zip (with a VecNormalize .pkl beside it); with "
-                        "--baseline only its run_config.json (env settings) is used")
+    p.add_argument(
+        "model",
+        nargs="?",
+        type=Path,
+        default=None,
+        metavar="MODEL_DIR",
+        help="run folder, best/ folder or model .zip (with a VecNormalize .pkl beside it); with "
+        "--baseline only its run_config.json (env settings) is used",
+    )
     p.add_argument("--episodes", type=int, default=5, metavar="N", help="evaluation episodes (default 5)")
-    p.add_argument("--seed", type=int, default=0, metavar="S",
-                   help="seed of the first episode; episode i uses S + i (default 0)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        metavar="S",
+        help="seed of the first episode; episode i uses S + i (default 0)",
+    )
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for the outputs")
-    p.add_argument("--baseline", choices=("random", "constant"), default=None,
-                   help="evaluate a baseline instead of MODEL_DIR: 'random' (seeded uniform actions) or "
-                        "'constant' (--command, else the best command of the grid search)")
-    p.add_argument("--command", type=_floats, default=None, metavar="THETA0_DEG,F_HZ,R_OHM",
-                   help="with --baseline constant: hold this command instead of searching the grid")
-    p.add_argument("--grid-amplitudes", type=_floats, default=DEFAULT_GRID["amplitudes_deg"],
-                   metavar="DEG,...", help="grid search: pitch amplitudes in deg (default %(default)s)")
-    p.add_argument("--grid-frequencies", type=_floats, default=DEFAULT_GRID["frequencies_hz"],
-                   metavar="HZ,...", help="grid search: frequencies in Hz (default %(default)s)")
-    p.add_argument("--grid-resistances", type=_floats, default=DEFAULT_GRID["resistances_ohm"],
-                   metavar="OHM,...", help="grid search: load resistances in Ohm (default %(default)s)")
-    p.add_argument("--grid-episodes", type=int, default=1, metavar="N",
-                   help="grid search: episodes per command, seeds from --seed + 10000 (default 1)")
-    p.add_argument("--task", choices=("tradeoff", "thrust_tracking"), default=None,
-                   help="env task (default: the run's, else tradeoff)")
+    p.add_argument(
+        "--baseline",
+        choices=("random", "constant"),
+        default=None,
+        help="evaluate a baseline instead of MODEL_DIR: 'random' (seeded uniform actions) or "
+        "'constant' (--command, else the best command of the grid search)",
+    )
+    p.add_argument(
+        "--command",
+        type=_floats,
+        default=None,
+        metavar="THETA0_DEG,F_HZ,R_OHM",
+        help="with --baseline constant: hold this command instead of searching the grid",
+    )
+    p.add_argument(
+        "--grid-amplitudes",
+        type=_floats,
+        default=DEFAULT_GRID["amplitudes_deg"],
+        metavar="DEG,...",
+        help="grid search: pitch amplitudes in deg (default %(default)s)",
+    )
+    p.add_argument(
+        "--grid-frequencies",
+        type=_floats,
+        default=DEFAULT_GRID["frequencies_hz"],
+        metavar="HZ,...",
+        help="grid search: frequencies in Hz (default %(default)s)",
+    )
+    p.add_argument(
+        "--grid-resistances",
+        type=_floats,
+        default=DEFAULT_GRID["resistances_ohm"],
+        metavar="OHM,...",
+        help="grid search: load resistances in Ohm (default %(default)s)",
+    )
+    p.add_argument(
+        "--grid-episodes",
+        type=int,
+        default=1,
+        metavar="N",
+        help="grid search: episodes per command, seeds from --seed + 10000 (default 1)",
+    )
+    p.add_argument("--task", choices=TASKS, default=None, help="env task (default: the run's, else tradeoff)")
     p.add_argument("--env-id", default=None, help=f"Gymnasium id (default: the run's, else {DEFAULT_ENV_ID})")
-    p.add_argument("--env-kwargs", nargs="+", default=None, metavar="KEY=VALUE",
-                   help="env arguments merged over the run's (same syntax as train.py), e.g. "
-                        "fidelity=reference to evaluate a policy trained on the fast model on the reference")
-    p.add_argument("--max-episode-steps", type=int, default=None, metavar="N",
-                   help="episode length in env steps (default: the run's, else the registration's 64)")
+    p.add_argument(
+        "--env-kwargs",
+        nargs="+",
+        default=None,
+        metavar="KEY=VALUE",
+        help="env arguments merged over the run's (same syntax as train.py), e.g. "
+        "fidelity=reference to evaluate a policy trained on the fast model on the reference",
+    )
+    p.add_argument(
+        "--max-episode-steps",
+        type=int,
+        default=None,
+        metavar="N",
+        help="episode length in env steps (default: the run's, else the registration's 64)",
+    )
     p.add_argument("--stochastic", action="store_true", help="sample PPO actions instead of the mode")
-    p.add_argument("--video", type=Path, default=None, metavar="OUT.gif",
-                   help="also render the first episode (render_mode='rgb_array') to a GIF (needs pillow)")
+    p.add_argument(
+        "--video",
+        type=Path,
+        default=None,
+        metavar="OUT.gif",
+        help="also render the first episode (render_mode='rgb_array') to a GIF (needs pillow)",
+    )
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--device", default="cpu", help="torch device for the model (default cpu)")
     return p

@@ -23,7 +23,8 @@ from typing import Any
 from agents.checkpoints import MODEL, RUN_CONFIG, VEC_NORMALIZE, load_run_config, resolve_model_files
 from agents.cli_utils import deep_merge, jsonable, parse_kv_pairs
 from agents.envs import DEFAULT_ENV_ID
-from agents.hyperparams import HYPERPARAMS, hyperparams_for, split_hyperparams
+from agents.hyperparams import hyperparams_for, split_hyperparams
+from piezotail_env.tasks import TASKS
 
 __all__ = ["TrainSettings", "build_parser", "main", "resolve_settings", "train"]
 
@@ -86,57 +87,143 @@ def build_parser() -> argparse.ArgumentParser:
         "--resume runs/t0 --timesteps 100000. Loading a model .zip or .pkl unpickles it: only load trusted "
         "files. Details: docs/training.md.",
     )
-    p.add_argument("--task", choices=sorted(HYPERPARAMS), default=None,
-                   help="environment task and hyperparameter set (default: tradeoff; on --resume: the run's)")
-    p.add_argument("--timesteps", type=_positive_int, required=True, metavar="N",
-                   help="environment steps (flapping cycles, summed over the envs) to train in this call; "
-                        "on --resume, steps added to those already done")
-    p.add_argument("--n-envs", type=_positive_int, default=None, metavar="N",
-                   help="parallel environments (default: min(8, CPU count); on --resume: the run's)")
-    p.add_argument("--seed", type=int, default=None,
-                   help="seed of PPO and of env i (seed + i) (default: 0; on --resume: the run's seed + "
-                        "the session number, so a resumed run sees new episodes)")
-    p.add_argument("--out", type=Path, default=None, metavar="DIR",
-                   help="run folder for models, checkpoints, logs and run_config.json (default: "
-                        "runs/<task>_seed<seed>; on --resume: the resumed run's folder)")
-    p.add_argument("--env-id", default=None,
-                   help=f"Gymnasium id to train on (default: {DEFAULT_ENV_ID}; 'module:Id' imports module)")
-    p.add_argument("--env-kwargs", nargs="+", default=None, metavar="KEY=VALUE",
-                   help="env constructor arguments; VALUE is a Python literal (ast.literal_eval) or a bare "
-                        "word; nested keys with dots: harvest_weight=0.5 config.n_chordwise=4 "
-                        "frequency_range_hz=(2.0,13.0) fidelity=fast (on --resume: merged into the run's)")
-    p.add_argument("--max-episode-steps", type=_positive_int, default=None, metavar="N",
-                   help="episode length in env steps (default: the registration's, 64)")
-    p.add_argument("--hyperparams", nargs="+", default=None, metavar="KEY=VALUE",
-                   help="override the task's PPO settings in agents/hyperparams.py (same syntax as "
-                        "--env-kwargs): gamma=0.99 n_steps=512 policy_kwargs.net_arch=[32,32] "
-                        "normalize.norm_reward=False; on --resume only settings that do not change the "
-                        "network (learning_rate, n_steps, ent_coef, ...)")
-    p.add_argument("--vec-env", choices=("subproc", "dummy"), default=None,
-                   help="'subproc': one process per env (default when --n-envs > 1); 'dummy': all in "
-                        "this process (default for one env; good for debugging)")
-    p.add_argument("--eval-freq", type=_non_negative_int, default=10_000, metavar="N",
-                   help="evaluate the deterministic policy every N total steps; 0 disables (default 10000)")
-    p.add_argument("--eval-episodes", type=_positive_int, default=5, metavar="N",
-                   help="episodes per evaluation (default 5)")
-    p.add_argument("--checkpoint-freq", type=_non_negative_int, default=20_000, metavar="N",
-                   help="save checkpoints/ppo_<N>_steps.zip + statistics every N total steps; 0 disables "
-                        "(default 20000)")
-    p.add_argument("--resume", type=Path, default=None, metavar="PATH",
-                   help="continue from a run folder (its model.zip), a best/ folder or a checkpoint .zip, "
-                        "with its VecNormalize statistics (trusted files only: loading unpickles them)")
-    p.add_argument("--overwrite", action="store_true",
-                   help="allow --out to be a folder that already holds a run (its files are replaced)")
+    p.add_argument(
+        "--task",
+        choices=TASKS,
+        default=None,
+        help="environment task and hyperparameter set (default: tradeoff; on --resume: the run's)",
+    )
+    p.add_argument(
+        "--timesteps",
+        type=_positive_int,
+        required=True,
+        metavar="N",
+        help="environment steps (flapping cycles, summed over the envs) to train in this call; "
+        "on --resume, steps added to those already done",
+    )
+    p.add_argument(
+        "--n-envs",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="parallel environments (default: min(8, CPU count); on --resume: the run's)",
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help="seed of PPO and of env i (seed + i) (default: 0; on --resume: the run's seed + "
+        "the session number, so a resumed run sees new episodes)",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="run folder for models, checkpoints, logs and run_config.json (default: "
+        "runs/<task>_seed<seed>; on --resume: the resumed run's folder)",
+    )
+    p.add_argument(
+        "--env-id",
+        default=None,
+        help=f"Gymnasium id to train on (default: {DEFAULT_ENV_ID}; 'module:Id' imports module)",
+    )
+    p.add_argument(
+        "--env-kwargs",
+        nargs="+",
+        default=None,
+        metavar="KEY=VALUE",
+        help="env constructor arguments; VALUE is a Python literal (ast.literal_eval) or a bare "
+        "word; nested keys with dots: harvest_weight=0.5 config.n_chordwise=4 "
+        "frequency_range_hz=(2.0,13.0) fidelity=fast (on --resume: merged into the run's)",
+    )
+    p.add_argument(
+        "--max-episode-steps",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="episode length in env steps (default: the registration's, 64)",
+    )
+    p.add_argument(
+        "--hyperparams",
+        nargs="+",
+        default=None,
+        metavar="KEY=VALUE",
+        help="override the task's PPO settings in agents/hyperparams.py (same syntax as "
+        "--env-kwargs): gamma=0.99 n_steps=512 policy_kwargs.net_arch=[32,32] "
+        "normalize.norm_reward=False; on --resume only settings that do not change the "
+        "network (learning_rate, n_steps, ent_coef, ...)",
+    )
+    p.add_argument(
+        "--vec-env",
+        choices=("subproc", "dummy"),
+        default=None,
+        help="'subproc': one process per env (default when --n-envs > 1); 'dummy': all in "
+        "this process (default for one env; good for debugging)",
+    )
+    p.add_argument(
+        "--eval-freq",
+        type=_non_negative_int,
+        default=10_000,
+        metavar="N",
+        help="evaluate the deterministic policy every N total steps; 0 disables (default 10000)",
+    )
+    p.add_argument(
+        "--eval-episodes",
+        type=_positive_int,
+        default=5,
+        metavar="N",
+        help="episodes per evaluation (default 5)",
+    )
+    p.add_argument(
+        "--checkpoint-freq",
+        type=_non_negative_int,
+        default=20_000,
+        metavar="N",
+        help="save checkpoints/ppo_<N>_steps.zip + statistics every N total steps; 0 disables "
+        "(default 20000)",
+    )
+    p.add_argument(
+        "--resume",
+        type=Path,
+        default=None,
+        metavar="PATH",
+        help="continue from a run folder (its model.zip), a best/ folder or a checkpoint .zip, "
+        "with its VecNormalize statistics (trusted files only: loading unpickles them)",
+    )
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="allow --out to be a folder that already holds a run (its files are replaced)",
+    )
     p.add_argument("--device", default="cpu", help="torch device for PPO (default cpu: best for MlpPolicy)")
-    p.add_argument("--torch-threads", type=_positive_int, default=1, metavar="N",
-                   help="torch threads of the trainer process (default 1; each env worker uses one)")
-    p.add_argument("--progress-bar", action=argparse.BooleanOptionalAction, default=True,
-                   help="show a progress bar (SB3's with rich, else plain tqdm) (default: on)")
-    p.add_argument("--tensorboard", action=argparse.BooleanOptionalAction, default=True,
-                   help="also write TensorBoard logs when the tensorboard package is installed (it is not a "
-                        "dependency: the CSV log logs/run_<k>/progress.csv is always written) (default: on)")
-    p.add_argument("--verbose", type=int, choices=(0, 1, 2), default=1,
-                   help="SB3 verbosity: 0 silent, 1 training tables, 2 debug (default 1)")
+    p.add_argument(
+        "--torch-threads",
+        type=_positive_int,
+        default=1,
+        metavar="N",
+        help="torch threads of the trainer process (default 1; each env worker uses one)",
+    )
+    p.add_argument(
+        "--progress-bar",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="show a progress bar (SB3's with rich, else plain tqdm) (default: on)",
+    )
+    p.add_argument(
+        "--tensorboard",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="also write TensorBoard logs when the tensorboard package is installed (it is not a "
+        "dependency: the CSV log logs/run_<k>/progress.csv is always written) (default: on)",
+    )
+    p.add_argument(
+        "--verbose",
+        type=int,
+        choices=(0, 1, 2),
+        default=1,
+        help="SB3 verbosity: 0 silent, 1 training tables, 2 debug (default 1)",
+    )
     return p
 
 

@@ -17,9 +17,9 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import piezotail_env as pt  # noqa: E402
-from piezotail_env.coupling import CoupledSolver  # noqa: E402
 from piezotail_env.env import FIDELITIES, PiezoTailEnv  # noqa: E402
 from piezotail_env.kinematics import HarmonicPitch  # noqa: E402
+from piezotail_env.solvers.reference import CoupledSolver  # noqa: E402
 
 
 def bench_solver(f: float, cycles: int) -> tuple[float, float, int]:

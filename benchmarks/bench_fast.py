@@ -19,9 +19,9 @@ import time
 import numpy as np
 
 import piezotail_env as pt
-from piezotail_env.coupling import CoupledSolver
-from piezotail_env.fast import FastCoupledSolver
 from piezotail_env.kinematics import HarmonicPitch
+from piezotail_env.solvers.fast import FastCoupledSolver
+from piezotail_env.solvers.reference import CoupledSolver
 
 QUANTITIES = ("harvested_power_w", "voltage_amplitude_v", "tip_amplitude_ratio", "thrust_n", "input_power_w")
 

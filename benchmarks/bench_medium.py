@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 
 import piezotail_env as pt
-from piezotail_env.coupling import CoupledSolver
 from piezotail_env.kinematics import HarmonicPitch
-from piezotail_env.medium import DEFAULT_FAR_WAKE_COARSENING, medium_solver
+from piezotail_env.solvers.medium import DEFAULT_FAR_WAKE_COARSENING, medium_solver
+from piezotail_env.solvers.reference import CoupledSolver
 
 
 def _write(rows, out):

@@ -15,8 +15,8 @@ import time
 import numpy as np
 
 from piezotail_env.config import TailConfig
-from piezotail_env.uvlm import UVLMSolver, default_time_step
-from piezotail_env.uvlm import kernels as K
+from piezotail_env.fluid.uvlm import UVLMSolver, default_time_step
+from piezotail_env.fluid.uvlm import kernels as K
 
 
 def run(cfg, wake_length, n_steps, wake="prescribed", solves=1, k=2.0, **kw):
@@ -61,7 +61,7 @@ def profile(cfg, wake_length):
             fn()
         out[name] = (time.perf_counter() - t0) / reps * 1e6
 
-    from piezotail_env.uvlm.lattice import build_geometry
+    from piezotail_env.fluid.uvlm.lattice import build_geometry
 
     th = [0.0]
 
@@ -103,7 +103,7 @@ def main() -> None:
     ap.add_argument("--free", action="store_true", help="also time the free wake")
     args = ap.parse_args()
     cfg = TailConfig()  # paper lattice 8 x 10, flexible tail (n_dof = 16)
-    from piezotail_env.uvlm import DEFAULT_WAKE_LENGTH_CHORDS as L0
+    from piezotail_env.fluid.uvlm import DEFAULT_WAKE_LENGTH_CHORDS as L0
 
     print(f"paper lattice {cfg.n_chordwise} x {cfg.n_spanwise}, k = 2, dt = default_time_step")
     for L in [1.0, 2.0, L0, 6.0, 10.0, 20.0]:

@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 import piezotail_env as pt
-from piezotail_env.structure import modal_analysis
+from piezotail_env.structure.beam import modal_analysis
 
 BETA_L = np.array([1.87510406871, 4.69409113297, 7.85475743824])
 

@@ -18,10 +18,10 @@ import sys
 import numpy as np
 
 import piezotail_env as pt
-from piezotail_env.fast import FastCoupledSolver
+from piezotail_env.fluid.uvlm import UVLMSolver
+from piezotail_env.fluid.uvlm.kernels import influence_matrix
 from piezotail_env.kinematics import HarmonicPitch
-from piezotail_env.uvlm import UVLMSolver
-from piezotail_env.uvlm.kernels import influence_matrix
+from piezotail_env.solvers.fast import FastCoupledSolver
 
 
 class DisplacedWakeSolver(FastCoupledSolver):

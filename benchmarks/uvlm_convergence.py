@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from piezotail_env.uvlm.cases import pitching_means, plate
+from piezotail_env.fluid.uvlm.cases import pitching_means, plate
 
 AMP = math.radians(8.0)
 KS = (2.0, 6.0, 11.0)

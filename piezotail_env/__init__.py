@@ -7,10 +7,9 @@
 >>> s = res.summary()                  # means over the last full cycles
 """
 
+from piezotail_env._version import __version__
 from piezotail_env.config import PAPER_EI_N_M2, TailConfig
 from piezotail_env.simulate import SimulationResult, default_time_step, simulate
-
-__version__ = "0.1.0"
 
 __all__ = [
     "PAPER_EI_N_M2",

@@ -10,10 +10,10 @@ import json
 import sys
 from pathlib import Path
 
-from piezotail_env import __version__
+from piezotail_env._version import __version__
 from piezotail_env.config import TailConfig
-from piezotail_env.coupling import FLUID_MODELS, WAKE_MODELS
 from piezotail_env.simulate import MAX_FREQUENCY_HZ, simulate
+from piezotail_env.solvers.registry import FIDELITIES, FLUID_MODELS, WAKE_MODELS, fidelity_info
 
 __all__ = ["main", "build_parser"]
 
@@ -123,13 +123,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument(
         "--fidelity",
-        choices=("reference", "medium", "fast"),
+        choices=FIDELITIES,
         default="reference",
-        help="'reference' = nonlinear UVLM, strongly coupled (default); 'medium' = the same model "
-        "with a coarsened far wake and a looser Newton tolerance, within ~1-2%% of the "
-        "reference and 2.5-7x faster (docs/medium.md); 'fast' = linearised frozen-wake model, "
-        "~500-1500x faster, exact to first order, overstates the in-water resonance at large "
-        "amplitude (trust map in docs/fast.md)",
+        help="solver fidelity (default reference): "
+        + "; ".join(f"'{n}' = {fidelity_info(n).summary}" for n in FIDELITIES).replace("%", "%%"),
     )
     s.add_argument(
         "--dt",
@@ -272,7 +269,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {len(meta['figures'])} figures to {args.out} in {meta['wall_s']:.0f} s "
                   f"({meta['runs']} runs, {meta['failed']} failed)")  # fmt: skip
         elif args.command == "modes":
-            from piezotail_env.structure import modal_analysis
+            from piezotail_env.structure.beam import modal_analysis
 
             short = modal_analysis(cfg, "short", args.count).frequencies_hz
             opn = modal_analysis(cfg, "open", args.count).frequencies_hz

@@ -94,7 +94,7 @@ class TailConfig:
     :param newton_tolerance: convergence tolerance epsilon of the strongly coupled step, eq. 51
         (relative change of q between Newton iterations).
     :param max_newton_iterations: iteration cap of the strongly coupled step; exceeding it raises
-        :class:`piezotail_env.coupling.ConvergenceError`.
+        :class:`piezotail_env.solvers.reference.ConvergenceError`.
     """
 
     chord_m: float = 0.090

@@ -1,5 +1,6 @@
-"""The Gymnasium environment ``PiezoTail-v0`` (no physics here: it drives
-:class:`piezotail_env.coupling.CoupledSolver`)."""
+"""The Gymnasium environment ``PiezoTail-v0``. No physics here: it drives a solver of the registry
+(:func:`piezotail_env.solvers.registry.make_solver`), reports the cycle statistics of
+:mod:`piezotail_env.diagnostics` and rewards them through a task of :mod:`piezotail_env.tasks`."""
 
 from __future__ import annotations
 
@@ -11,16 +12,16 @@ import numpy as np
 from gymnasium import spaces
 
 from piezotail_env.config import TailConfig
-from piezotail_env.coupling import ConvergenceError, CoupledSolver
+from piezotail_env.diagnostics import window_statistics
 from piezotail_env.kinematics import PitchController
+from piezotail_env.solvers.base import Solver, SolverError, Trajectory
+from piezotail_env.solvers.registry import FIDELITIES, fidelity_info, make_solver
+from piezotail_env.tasks import TASKS, RewardScales, Task, make_task
 
-__all__ = ["PiezoTailEnv", "FIDELITIES", "TASKS"]
+__all__ = ["FIDELITIES", "TASKS", "PiezoTailEnv"]
 
-#: "fast" (default): the linearised frozen-wake model of piezotail_env.fast, ~500-1500x faster than
-#: "reference" (the nonlinear UVLM, strongly coupled); exact to first order in the amplitude, it
-#: overstates the in-water resonance at 8 deg (docs/fast.md): validate designs on "reference".
-FIDELITIES = ("fast", "medium", "reference")
-TASKS = ("tradeoff", "thrust_tracking")
+#: The default fidelity of the environment.
+DEFAULT_FIDELITY = "fast"
 _OBS_CLIP = 10.0
 
 
@@ -32,17 +33,6 @@ def _check_range(name: str, rng: Any, lo: float, hi: float) -> tuple[float, floa
     if len(rng) != 2 or not (math.isfinite(a) and math.isfinite(b)) or not (lo <= a < b <= hi):
         raise ValueError(f"{name} must be a pair low < high within [{lo:g}, {hi:g}], got {rng!r}")
     return a, b
-
-
-def _check_weight(name: str, value: Any) -> float:
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, (int, float))
-        or not math.isfinite(value)
-        or value < 0
-    ):
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-    return float(value)
 
 
 class PiezoTailEnv(gym.Env):
@@ -135,7 +125,7 @@ class PiezoTailEnv(gym.Env):
     def __init__(
         self,
         task: str = "tradeoff",
-        fidelity: str = "fast",
+        fidelity: str = DEFAULT_FIDELITY,
         config: TailConfig | dict | None = None,
         cycles_per_step: float = 1.0,
         transition_cycles: float = 0.5,
@@ -155,10 +145,9 @@ class PiezoTailEnv(gym.Env):
         failure_penalty: float = 10.0,
         render_mode: str | None = None,
     ) -> None:
-        if task not in TASKS:
-            raise ValueError(f"task must be one of {TASKS}, got {task!r}")
-        if fidelity not in FIDELITIES:
-            raise ValueError(f"fidelity must be one of {FIDELITIES}, got {fidelity!r}")
+        fidelity_info(fidelity)  # ValueError naming the choices
+        if not isinstance(task, (str, Task)):
+            raise ValueError(f"task must be one of {TASKS} or a Task, got {task!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, "
                              f"got {render_mode!r}")  # fmt: skip
@@ -181,7 +170,14 @@ class PiezoTailEnv(gym.Env):
             or not 8 <= steps_per_cycle <= 1000
         ):
             raise ValueError(f"steps_per_cycle must be an integer in [8, 1000], got {steps_per_cycle!r}")
-        self.task = task
+        if isinstance(task, Task):
+            self.task = task
+        else:
+            self.task = make_task(
+                task, thrust_weight=thrust_weight, harvest_weight=harvest_weight, effort_weight=effort_weight,
+                tracking_weight=tracking_weight, thrust_demand_range=thrust_demand_range,
+                demand_segment_steps=demand_segment_steps,
+            )  # fmt: skip
         self.fidelity = fidelity
         self.base_config = config
         self.cycles_per_step = float(cycles_per_step)
@@ -191,30 +187,23 @@ class PiezoTailEnv(gym.Env):
         self.amplitude_range_deg = _check_range("amplitude_range_deg", amplitude_range_deg, 0.1, 30.0)
         self.frequency_range_hz = _check_range("frequency_range_hz", frequency_range_hz, 0.1, 25.0)
         self.resistance_range_ohm = _check_range("resistance_range_ohm", resistance_range_ohm, 1e-3, 1e15)
-        self.thrust_weight = _check_weight("thrust_weight", thrust_weight)
-        self.harvest_weight = _check_weight("harvest_weight", harvest_weight)
-        self.effort_weight = _check_weight("effort_weight", effort_weight)
-        self.tracking_weight = _check_weight("tracking_weight", tracking_weight)
-        self.thrust_demand_range = _check_range("thrust_demand_range", thrust_demand_range, -5.0, 5.0)
-        seg = demand_segment_steps
-        if (not isinstance(seg, (tuple, list)) or len(seg) != 2 or not all(isinstance(x, int) for x in seg)
-                or not 1 <= seg[0] <= seg[1]):  # fmt: skip
-            raise ValueError(f"demand_segment_steps must be a pair of integers 1 <= low <= high, got {seg!r}")
-        self.demand_segment_steps = (int(seg[0]), int(seg[1]))
         self.flow_speed_range = None
         if flow_speed_range is not None:
             self.flow_speed_range = _check_range("flow_speed_range", flow_speed_range, 0.01, 5.0)
         if not (isinstance(harvest_reference_w, (int, float)) and harvest_reference_w > 0):
             raise ValueError(f"harvest_reference_w must be > 0, got {harvest_reference_w!r}")
         self.harvest_reference_w = float(harvest_reference_w)
-        self.failure_penalty = _check_weight("failure_penalty", failure_penalty)
+        if (isinstance(failure_penalty, bool) or not isinstance(failure_penalty, (int, float))
+                or not math.isfinite(failure_penalty) or failure_penalty < 0):  # fmt: skip
+            raise ValueError(f"failure_penalty must be a finite number >= 0, got {failure_penalty!r}")
+        self.failure_penalty = float(failure_penalty)
         self.render_mode = render_mode
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         self.observation_space = spaces.Box(-_OBS_CLIP, _OBS_CLIP, shape=(14,), dtype=np.float32)
         self.metadata = dict(self.metadata)
         self.metadata["render_fps"] = max(1, round(min(self.frequency_range_hz) / self.cycles_per_step))
-        self._solver: CoupledSolver | None = None
+        self._solver: Solver | None = None
         self._solver_key = None
         self._last_stats: dict | None = None
         self._renderer = None
@@ -255,20 +244,44 @@ class PiezoTailEnv(gym.Env):
         return self.thrust_reference_n * self.config.freestream_speed_m_s
 
     # ------------------------------------------------------------------ episode
-    def _make_solver(self, config: TailConfig) -> CoupledSolver:
+    @property
+    def task_name(self) -> str:
+        """The registered name of the task (``env.task`` is the task object)."""
+        return self.task.name
+
+    @property
+    def reward_scales(self) -> RewardScales:
+        return RewardScales(self.thrust_reference_n, self.power_reference_w, self.harvest_reference_w)
+
+    @property
+    def solver(self) -> Solver | None:
+        """The solver of the current episode (None before the first reset)."""
+        return self._solver
+
+    @property
+    def command(self) -> tuple[float, float, float]:
+        """The current command (theta_0 in deg, f in Hz, R in Ohm)."""
+        return self._command
+
+    @property
+    def time_s(self) -> float:
+        """Simulated time since the reset (s)."""
+        return self._t
+
+    def root_pitch(self) -> tuple[float, float, float]:
+        """(theta, theta_t, theta_tt) of the root now (rad, rad/s, rad/s^2)."""
+        return tuple(float(x) for x in self._ctrl.evaluate(self._t))  # type: ignore[return-value]
+
+    @property
+    def last_statistics(self) -> dict | None:
+        """The cycle statistics of the last successful step (None after a reset)."""
+        return self._last_stats
+
+    def _make_solver(self, config: TailConfig) -> Solver:
         dt = 1.0 / (self.frequency_range_hz[1] * self.steps_per_cycle)
         key = (config, dt)
         if self._solver is None or self._solver_key != key:
-            if self.fidelity == "fast":
-                from piezotail_env.fast import FastCoupledSolver
-
-                self._solver = FastCoupledSolver(config, 1e4, dt)
-            elif self.fidelity == "medium":
-                from piezotail_env.medium import medium_solver
-
-                self._solver = medium_solver(config, 1e4, dt)
-            else:
-                self._solver = CoupledSolver(config, 1e4, dt, fluid="uvlm")
+            self._solver = make_solver(self.fidelity, config, dt, 1e4, fluid="uvlm")
             self._solver_key = key
         return self._solver
 
@@ -289,16 +302,12 @@ class PiezoTailEnv(gym.Env):
         amp, f, r = self.action_to_command(a0)
         self._command = (amp, f, r)
         solver.set_load_resistance(r)
-        solver.reset(0.0)
+        self._level = solver.reset(0.0)
         self._t = 0.0
         self._ctrl = PitchController(0.0, f)
         self._ctrl.command(0.0, math.radians(amp), f, transition_s=max(self.spin_up_cycles, 0.5) * 0.5 / f)
-        self._demand_level_steps = 0
-        self._demand_prev = self._demand_next = 0.0
-        self._demand_t = 0
         self._steps = 0
-        if self.task == "thrust_tracking":
-            self._new_demand_segment(first=True)
+        self.task.reset(rng)
         self._failed = False
         self._last_stats = None
         stats = self._advance(self.spin_up_cycles) if self.spin_up_cycles > 0 else self._zero_stats()
@@ -310,25 +319,9 @@ class PiezoTailEnv(gym.Env):
         obs = self._observation(stats)
         return obs, self._info(stats, {})
 
-    def _new_demand_segment(self, first: bool = False) -> None:
-        rng = self.np_random
-        lo, hi = self.thrust_demand_range
-        self._demand_prev = float(rng.uniform(lo, hi)) if first else self._demand_next
-        self._demand_next = float(rng.uniform(lo, hi))
-        self._demand_level_steps = int(
-            rng.integers(self.demand_segment_steps[0], self.demand_segment_steps[1] + 1)
-        )
-        self._demand_t = 0
-
     def thrust_demand_coefficient(self) -> float:
-        """Current thrust demand as a thrust coefficient (smooth between random levels)."""
-        if self.task != "thrust_tracking":
-            return 0.0
-        n = self._demand_level_steps
-        ramp = min(3, n)
-        x = min(self._demand_t / ramp, 1.0) if ramp > 0 else 1.0
-        s = x * x * (3.0 - 2.0 * x)
-        return self._demand_prev + (self._demand_next - self._demand_prev) * s
+        """Current thrust demand of the task as a thrust coefficient (0 if it has none)."""
+        return self.task.demand_coefficient()
 
     def _validate_action(self, action) -> np.ndarray:
         a = np.asarray(action, dtype=np.float64)
@@ -352,17 +345,14 @@ class PiezoTailEnv(gym.Env):
         demand_c = self.thrust_demand_coefficient()
         stats = self._advance(self.cycles_per_step)
         self._steps += 1
-        if self.task == "thrust_tracking":
-            self._demand_t += 1
-            if self._demand_t >= self._demand_level_steps:
-                self._new_demand_segment()
+        self.task.after_step(self.np_random)
         if stats.get("solver_failed"):
             self._failed = True
             obs = self._observation(self._zero_stats())
             info = self._info({**self._zero_stats(), **stats}, {"failure": -self.failure_penalty})
             return obs, -float(self.failure_penalty), True, False, info
         self._last_stats = stats
-        reward, terms = self._reward(stats, demand_c)
+        reward, terms = self.task.reward(stats, demand_c, self.reward_scales)
         obs = self._observation(stats)
         info = self._info(stats, terms)
         info["thrust_demand_n"] = demand_c * self.thrust_reference_n
@@ -378,117 +368,29 @@ class PiezoTailEnv(gym.Env):
         return dict.fromkeys(keys, 0.0)
 
     def _advance(self, cycles: float) -> dict:
-        """March the solver until the phase has advanced by 2 pi * cycles; cycle averages."""
+        """March the solver until the phase has advanced by 2 pi * cycles; the window's statistics."""
         solver, ctrl = self._solver, self._ctrl
         dt = solver.dt
         t_end = ctrl.time_to_phase(self._t, float(ctrl.phase(self._t)) + 2.0 * math.pi * cycles)
         n = max(1, int(round((t_end - self._t) / dt)))
-        if self.fidelity == "fast":
-            return self._advance_fast(n)
-        acc = np.zeros(6)
-        lat_min = z_min = s_min = math.inf
-        lat_max = z_max = s_max = -math.inf
-        r = solver.load_resistance_ohm
-        c = self.config.chord_m
-        v_prev = solver.state.voltage
+        t = self._t + dt * np.arange(1, n + 1)
+        th, thd, thdd = ctrl.evaluate(t)
+        theta_start = float(ctrl.evaluate(self._t)[0])
         try:
-            for _ in range(n):
-                self._t += dt
-                th, thd, thdd = (float(x) for x in ctrl.evaluate(self._t))
-                rec = solver.step(th, thd, thdd)
-                s = rec.state
-                if not (
-                    np.all(np.isfinite(s.q)) and math.isfinite(s.voltage) and math.isfinite(rec.thrust_n)
-                ):
-                    raise FloatingPointError("non-finite solver state")
-                # the step-averaged voltage (V^n + V^{n+1}) / 2 is the one eq. 35 dissipates exactly:
-                # with dt >> R C_p the trapezoidal circuit carries a decaying (-1)^n ringing after a
-                # change of R that nodal V^2 / R would count as (non-existent) harvest
-                v_mid = 0.5 * (v_prev + s.voltage)
-                v_prev = s.voltage
-                acc += (rec.thrust_n, rec.input_power_w, rec.fluid_power_w, v_mid**2 / r, v_mid**2,
-                        rec.newton_iterations)  # fmt: skip
-                lat_min, lat_max = min(lat_min, rec.lateral_force_n), max(lat_max, rec.lateral_force_n)
-                w_tip = s.q[-2] if s.q.size else 0.0
-                slope = s.q[-1] if s.q.size else 0.0
-                z = -c * math.sin(th) + w_tip * math.cos(th)
-                z_min, z_max = min(z_min, z), max(z_max, z)
-                s_min, s_max = min(s_min, slope), max(s_max, slope)
-        except (ConvergenceError, FloatingPointError, np.linalg.LinAlgError) as exc:
+            window = solver.advance(th, thd, thdd)
+        except (SolverError, FloatingPointError, ZeroDivisionError, np.linalg.LinAlgError) as exc:
             out = self._zero_stats()
             out["solver_failed"] = True
             out["failure_reason"] = f"{type(exc).__name__}: {exc}"
             return out
-        mean = acc / n
-        amp = math.radians(self._command[0])
-        return {
-            "thrust_n": mean[0],
-            "input_power_w": mean[1],
-            "fluid_power_w": mean[2],
-            "harvested_power_w": mean[3],
-            "voltage_rms_v": math.sqrt(mean[4]),
-            "mean_newton_iterations": mean[5],
-            "lateral_force_amplitude_n": 0.5 * (lat_max - lat_min),  # noqa: E501
-            "tip_amplitude_ratio": (z_max - z_min) / (2.0 * c * math.sin(amp)),
-            "te_slope_amplitude_rad": 0.5 * (s_max - s_min),
-            "duration_s": n * dt,
-        }
-
-    def _advance_fast(self, n: int) -> dict:
-        """The same control interval in one numba call of the fast solver (no Python per step)."""
-        solver, ctrl = self._solver, self._ctrl
-        dt = solver.dt
-        t = self._t + dt * np.arange(1, n + 1)
-        th, thd, thdd = ctrl.evaluate(t)
-        v0 = solver.state.voltage
-        try:
-            out = solver.run(th, thd, thdd)
-        except (FloatingPointError, ZeroDivisionError, np.linalg.LinAlgError) as exc:
-            res = self._zero_stats()
-            res.update(solver_failed=True, failure_reason=f"{type(exc).__name__}: {exc}")
-            return res
-        q = solver.q_history
-        if not (np.all(np.isfinite(out)) and np.all(np.isfinite(q))):
-            res = self._zero_stats()
-            res.update(solver_failed=True, failure_reason="FloatingPointError: non-finite fast-solver state")
-            return res
+        stats = window_statistics(window, th, self._level, theta_start, self.config,
+                                  solver.load_resistance_ohm, math.radians(self._command[0]))  # fmt: skip
         self._t = float(t[-1])
-        volt = out[:, 5]
-        v_mid = 0.5 * (np.concatenate([[v0], volt[:-1]]) + volt)  # as in _advance: step-averaged
-        r = solver.load_resistance_ohm
-        c = self.config.chord_m
-        w_tip = q[:, -2] if q.shape[1] else np.zeros(n)
-        slope = q[:, -1] if q.shape[1] else np.zeros(n)
-        z = -c * np.sin(th) + w_tip * np.cos(th)
-        amp = math.radians(self._command[0])
-        return {
-            "thrust_n": float(out[:, 0].mean()),
-            "input_power_w": float(out[:, 2].mean()),
-            "fluid_power_w": float(out[:, 3].mean()),
-            "harvested_power_w": float(np.mean(v_mid**2) / r),
-            "voltage_rms_v": float(math.sqrt(np.mean(v_mid**2))),
-            "mean_newton_iterations": 1.0,
-            "lateral_force_amplitude_n": float(0.5 * np.ptp(out[:, 1])),
-            "tip_amplitude_ratio": float(np.ptp(z) / (2.0 * c * math.sin(amp))),
-            "te_slope_amplitude_rad": float(0.5 * np.ptp(slope)),
-            "duration_s": n * dt,
-        }
+        self._level = Trajectory(**{k: v[-1:] for k, v in vars(window).items()})
+        stats["duration_s"] = n * dt
+        return stats
 
     # ------------------------------------------------------------------ outputs
-    def _reward(self, st: dict, demand_c: float) -> tuple[float, dict]:
-        thrust_term = st["thrust_n"] / self.thrust_reference_n
-        harvest_term = st["harvested_power_w"] / self.harvest_reference_w
-        effort_term = st["input_power_w"] / self.power_reference_w
-        terms = {
-            "harvest": self.harvest_weight * harvest_term,
-            "effort": -self.effort_weight * effort_term,
-        }
-        if self.task == "tradeoff":
-            terms["thrust"] = self.thrust_weight * thrust_term
-        else:
-            terms["tracking"] = -self.tracking_weight * abs(thrust_term - demand_c)
-        return float(sum(terms.values())), terms
-
     def _observation(self, st: dict) -> np.ndarray:
         amp, f, r = self._command
         cmd = self.command_to_action(amp, f, r).astype(np.float64)

@@ -13,14 +13,14 @@ __all__ = ["render_frame", "HumanWindow"]
 
 def _tail_line(env) -> tuple[np.ndarray, np.ndarray]:
     """Inertial (X, Z) of the tail's chord line, from the beam state (m)."""
-    from piezotail_env.structure import interpolation_matrices
+    from piezotail_env.structure.beam import interpolation_matrices
 
     cfg = env.config
     x = np.linspace(0.0, cfg.chord_m, 41)
-    solver = env._solver  # noqa: SLF001
+    solver = env.solver
     q = solver.state.q if solver is not None and solver.state is not None else np.zeros(0)
     w = interpolation_matrices(x, cfg.chord_m, cfg.n_elements)[0] @ q if q.size else np.zeros_like(x)
-    th = float(env._ctrl.evaluate(env._t)[0])  # noqa: SLF001
+    th = env.root_pitch()[0]
     return x * math.cos(th) + w * math.sin(th), -x * math.sin(th) + w * math.cos(th)
 
 
@@ -37,10 +37,10 @@ def render_frame(env, width: int = 640, height: int = 360) -> np.ndarray:
     fig = Figure(figsize=(width / 100, height / 100), dpi=100)
     canvas = FigureCanvasAgg(fig)
     ax = fig.add_axes([0.06, 0.12, 0.92, 0.72])
-    solver = env._solver  # noqa: SLF001
-    if solver is not None and solver.uvlm is not None and solver.uvlm.wake_rows:
-        verts = solver.uvlm.wake_vertices()
-        gam = solver.uvlm.wake_circulation()
+    solver = env.solver
+    snapshot = solver.wake_snapshot() if solver is not None else None
+    if snapshot is not None and snapshot[0].shape[0]:
+        gam, verts = snapshot
         j = verts.shape[1] // 2
         xs = 0.5 * (verts[1:, j, 0] + verts[:-1, j, 0])
         zs = 0.5 * (verts[1:, j, 2] + verts[:-1, j, 2])
@@ -55,9 +55,9 @@ def render_frame(env, width: int = 640, height: int = 360) -> np.ndarray:
     ax.set_aspect("equal")
     ax.set_xlabel("X / c (downstream)")
     ax.set_ylabel("Z / c")
-    amp, f, r = env._command  # noqa: SLF001
-    info = getattr(env, "_last_stats", None) or {}
-    fig.text(0.06, 0.9, f"theta0 = {amp:.1f} deg   f = {f:.2f} Hz   R = {r:.3g} Ohm   t = {env._t:.2f} s",  # noqa: SLF001
+    amp, f, r = env.command
+    info = env.last_statistics or {}
+    fig.text(0.06, 0.9, f"theta0 = {amp:.1f} deg   f = {f:.2f} Hz   R = {r:.3g} Ohm   t = {env.time_s:.2f} s",
              fontsize=10)  # fmt: skip
     if info:
         fig.text(0.06, 0.85, f"thrust = {info.get('thrust_n', 0.0) * 1e3:.1f} mN   "

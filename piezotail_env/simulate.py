@@ -1,8 +1,10 @@
 """The solver API: ``simulate(config, ...)`` -> :class:`SimulationResult`.
 
-No Gymnasium here: this is the physics entry point used by the CLI and the figures. A run marches
-:class:`piezotail_env.coupling.CoupledSolver` (beam + circuit + fluid, strongly coupled) under the
-prescribed root pitch of :mod:`piezotail_env.kinematics`; ``fluid="none"`` is in vacuo.
+No Gymnasium here: this is the physics entry point used by the CLI, sweeps and the figures. A run
+advances a solver of the registry (:func:`piezotail_env.solvers.registry.make_solver`, any
+fidelity) under the prescribed root pitch of :mod:`piezotail_env.kinematics`; ``fluid="none"`` is
+in vacuo. The steady-cycle summary is :func:`piezotail_env.diagnostics.window_statistics`, the
+same statistics the environment reports.
 """
 
 from __future__ import annotations
@@ -16,10 +18,14 @@ from typing import Any
 
 import numpy as np
 
+from piezotail_env._version import __version__
 from piezotail_env.config import TailConfig
-from piezotail_env.coupling import FLUID_MODELS, WAKE_MODELS, CoupledSolver
+from piezotail_env.diagnostics import window_statistics
 from piezotail_env.kinematics import HarmonicPitch
-from piezotail_env.structure import build_beam
+from piezotail_env.solvers.base import Trajectory
+from piezotail_env.solvers.registry import FIDELITIES, FLUID_MODELS, fidelity_info, make_solver
+from piezotail_env.structure.beam import build_beam
+from piezotail_env.structure.electrics import harvested_power_w
 
 __all__ = [
     "FIDELITIES",
@@ -31,8 +37,6 @@ __all__ = [
     "simulate",
 ]
 
-#: Solver fidelities of :func:`simulate` (and of the environment).
-FIDELITIES = ("reference", "medium", "fast")
 #: Fewest time steps per pitch period of the default time step (docs/model.md, convergence study).
 MIN_STEPS_PER_PERIOD = 96
 #: Highest pitch frequency accepted (Hz). The default time step is converged to 0.5 % up to here.
@@ -64,35 +68,6 @@ def _check_count(name: str, value: Any, lo: int, hi: int) -> int:
     if not lo <= int(value) <= hi:
         raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
     return int(value)
-
-
-def _window_mean(t: np.ndarray, y: np.ndarray, t0: float) -> float:
-    """Mean of the piecewise-linear interpolant of y(t) over [t0, t[-1]] (exact trapezoid)."""
-    i = int(np.searchsorted(t, t0 - 1e-12 * max(1.0, abs(t0))))
-    i = min(max(i, 1), len(t) - 1)
-    total = np.trapezoid(y[i:], t[i:]) if len(t) - i > 1 else 0.0
-    if t[i] > t0:  # partial first segment
-        y0 = y[i - 1] + (y[i] - y[i - 1]) * (t0 - t[i - 1]) / (t[i] - t[i - 1])
-        total += 0.5 * (y0 + y[i]) * (t[i] - t0)
-    return float(total / (t[-1] - t0))
-
-
-def _extremum(y: np.ndarray, largest: bool) -> float:
-    """Max (or min) of samples, refined by a parabola through the extreme sample and neighbours."""
-    j = int(np.argmax(y) if largest else np.argmin(y))
-    if 0 < j < len(y) - 1:
-        a, b, c = y[j - 1], y[j], y[j + 1]
-        den = a - 2.0 * b + c
-        if den != 0.0:
-            return float(b - 0.125 * (c - a) ** 2 / den)
-    return float(y[j])
-
-
-def _amplitude(y: np.ndarray) -> float:
-    """Half the peak-to-peak excursion (parabolic peak refinement)."""
-    if y.size < 3:
-        return 0.0
-    return 0.5 * (_extremum(y, True) - _extremum(y, False))
 
 
 @dataclass
@@ -245,33 +220,24 @@ class SimulationResult:
             else _check_count("average_cycles", average_cycles, 1, self.cycles)
         )
         t0 = self.t[-1] - n * self.period_s
-        sel = self.t >= t0 - 1e-9 * self.dt
+        i0 = min(int(np.searchsorted(self.t, t0 - 1e-9 * self.dt)), len(self.t) - 2)  # the start level
         cfg = self.config
+        stats = window_statistics(
+            self.trajectory(i0 + 1), self.theta[i0 + 1 :], self.trajectory(i0, i0 + 1), float(self.theta[i0]),
+            cfg, self.load_resistance_ohm, math.radians(self.pitch_amplitude_deg),
+            damping=build_beam(cfg).damping, theta_dot=self.theta_dot[i0 + 1 :],
+        )  # fmt: skip
         omega = 2.0 * math.pi * self.frequency_hz
-        slope_amp = _amplitude(self.tip_slope[sel])
-        v_rms = math.sqrt(max(_window_mean(self.t, self.voltage**2, t0), 0.0))
-        p_el = _window_mean(self.t, self.electrical_power, t0)
-        p_root = _window_mean(self.t, self.root_power, t0)
-        p_damp = _window_mean(self.t, self.damping_power, t0)
-        p_fluid = _window_mean(self.t, self.fluid_power, t0)
-        p_in = _window_mean(self.t, self.input_power, t0)
-        p_out = _window_mean(self.t, self.propulsive_power, t0)
-        thrust = _window_mean(self.t, self.thrust, t0)
+        slope_amp = stats["te_slope_amplitude_rad"]
         if cfg.piezo and not cfg.rigid:
-            from piezotail_env.electrics import harvested_power_w
-
             p_eq29 = harvested_power_w(
                 slope_amp, self.load_resistance_ohm, cfg.capacitance_f, cfg.coupling_n_m_per_v, omega
             )
         else:
             p_eq29 = 0.0
-        theta0 = math.radians(self.pitch_amplitude_deg)
-        a_rigid = 2.0 * cfg.chord_m * math.sin(theta0)
-        z = self.te_lateral_position[sel]
-        a_tip = _extremum(z, True) - _extremum(z, False)
-        scale = max(abs(p_root), abs(p_el) + abs(p_damp) + abs(p_fluid), 1e-300)
         qa = self.dynamic_force_scale
         u = cfg.freestream_speed_m_s
+        p_in, p_out, thrust = stats["input_power_w"], stats["propulsive_power_w"], stats["thrust_n"]
         # periodicity: how much the last cycle differs from the one before (0 in a steady state)
         n_per = self.period_s / self.dt
         lag = int(round(n_per))
@@ -286,34 +252,42 @@ class SimulationResult:
             "reduced_frequency": cfg.reduced_frequency(self.frequency_hz),
             "pitch_amplitude_deg": self.pitch_amplitude_deg,
             "load_resistance_ohm": self.load_resistance_ohm,
-            "voltage_rms_v": v_rms,
-            "voltage_amplitude_v": _amplitude(self.voltage[sel]),
-            "harvested_power_w": p_el,
+            "voltage_rms_v": stats["voltage_rms_v"],
+            "voltage_amplitude_v": stats["voltage_amplitude_v"],
+            "harvested_power_w": stats["harvested_power_w"],
             "harvested_power_eq29_w": p_eq29,
             "te_slope_amplitude_rad": slope_amp,
-            "tip_deflection_amplitude_m": _amplitude(self.tip_deflection[sel]),
-            "tip_amplitude_ratio": a_tip / a_rigid,
-            "root_power_w": p_root,
-            "damping_power_w": p_damp,
-            "energy_balance_residual": (p_root - p_el - p_damp - p_fluid) / scale,
+            "tip_deflection_amplitude_m": stats["tip_deflection_amplitude_m"],
+            "tip_amplitude_ratio": stats["tip_amplitude_ratio"],
+            "root_power_w": stats["root_power_w"],
+            "damping_power_w": stats["damping_power_w"],
+            "energy_balance_residual": stats["energy_balance_residual"],
             "periodicity_error": periodicity,
             "thrust_n": thrust,
             "thrust_coefficient": thrust / qa,
             "power_coefficient": p_in / (qa * u),
             "propulsive_efficiency": p_out / p_in if p_in != 0.0 else 0.0,
-            "lateral_force_coefficient_amplitude": _amplitude(self.lateral_force[sel]) / qa,
+            "lateral_force_coefficient_amplitude": stats["lateral_force_amplitude_n"] / qa,
             "input_power_w": p_in,
-            "fluid_power_w": p_fluid,
+            "fluid_power_w": stats["fluid_power_w"],
             "propulsive_power_w": p_out,
-            "max_wake_circulation": float(np.max(self.max_wake_circulation[sel])),
-            "mean_newton_iterations": float(np.mean(self.newton_iterations[1:])) if len(self.t) > 1 else 0.0,
+            "max_wake_circulation": stats["max_wake_circulation"],
+            "mean_newton_iterations": stats["mean_newton_iterations"],
         }
+
+    def trajectory(self, start: int = 0, stop: int | None = None) -> Trajectory:
+        """The solver records of levels ``start:stop`` (a :class:`~piezotail_env.solvers.base.Trajectory`)."""
+        sl = slice(start, stop)
+        return Trajectory(
+            q=self.q[sl], v=self.q_dot[sl], voltage=self.voltage[sl], root_torque=self.root_torque[sl],
+            thrust=self.thrust[sl], lateral_force=self.lateral_force[sl], input_power=self.input_power[sl],
+            fluid_power=self.fluid_power[sl], propulsive_power=self.propulsive_power[sl],
+            newton_iterations=self.newton_iterations[sl], max_wake_circulation=self.max_wake_circulation[sl],
+        )  # fmt: skip
 
     # ------------------------------------------------------------------ export
     def metadata(self) -> dict[str, Any]:
         """Run parameters and configuration (JSON-serialisable)."""
-        from piezotail_env import __version__
-
         return {
             "piezotail_version": __version__,
             "config": self.config.to_dict(),
@@ -356,6 +330,7 @@ def simulate(
     average_cycles: int = 2,
     ramp_cycles: float | None = None,
     progress: bool = False,
+    motion: Any = None,
 ) -> SimulationResult:
     """Simulate the tail pitching at its root, theta = theta_0 sin(omega t).
 
@@ -367,15 +342,19 @@ def simulate(
     :param fluid: "none" (in vacuo) or "uvlm" (3D unsteady vortex lattice, strongly coupled).
     :param wake: UVLM wake convection, "prescribed" (with the free stream, default) or "free".
     :param fidelity: "reference" (the nonlinear UVLM, strongly coupled), "medium" (the same model
-        with a coarsened far wake and a looser Newton tolerance, :mod:`piezotail_env.medium`, within
+        with a coarsened far wake and a looser Newton tolerance, :mod:`piezotail_env.solvers.medium`, within
         ~1-2 % of the reference and 2.5-7x faster; docs/medium.md) or "fast" (the linearised
-        frozen-wake model of :mod:`piezotail_env.fast`, ~500-1500x faster, exact to first order but
+        frozen-wake model of :mod:`piezotail_env.solvers.fast`, ~500-1500x faster, exact to first order but
         overstating the in-water resonance at large amplitude, k ~ 4-9; trust map in docs/fast.md).
     :param dt: time step (s); default :func:`default_time_step`. At most a quarter period.
     :param average_cycles: how many final full cycles :meth:`SimulationResult.summary` averages.
     :param ramp_cycles: duration of the smooth start in periods (0 = the paper's impulsive start);
         must leave ``average_cycles`` full cycles after it. Default: min(2, cycles - average_cycles).
     :param progress: show a progress bar.
+    :param motion: a root-pitch law other than the harmonic one: any object with
+        ``evaluate(t) -> (theta, theta_dot, theta_ddot)`` (rad, rad/s, rad/s^2), for example a
+        :class:`~piezotail_env.kinematics.PitchController`; ``pitch_amplitude_deg`` then only sets
+        the scale A_inf of the tip amplitude ratio, and ``ramp_cycles`` is not used.
     """
     if not isinstance(config, TailConfig):
         raise ValueError(f"config must be a TailConfig, got {type(config).__name__}")
@@ -387,15 +366,10 @@ def simulate(
     if ramp_cycles is None:
         ramp_cycles = min(2.0, float(n_cycles - n_avg))
     ramp = _check_real("ramp_cycles", ramp_cycles, 0.0, float(n_cycles - n_avg), lo_open=False)
-    if fluid not in FLUID_MODELS:
-        raise ValueError(f"fluid must be one of {FLUID_MODELS}, got {fluid!r}")
-    if wake not in WAKE_MODELS:
-        raise ValueError(f"wake must be one of {WAKE_MODELS}, got {wake!r}")
-    if fidelity not in FIDELITIES:
-        raise ValueError(f"fidelity must be one of {FIDELITIES}, got {fidelity!r}")
-    if fidelity != "reference" and (fluid != "uvlm" or wake != "prescribed"):
+    spec = fidelity_info(fidelity)
+    if motion is not None and not callable(getattr(motion, "evaluate", None)):
         raise ValueError(
-            f"fidelity={fidelity!r} needs fluid='uvlm' and wake='prescribed' (it approximates that model)"
+            f"motion must have an evaluate(t) -> (theta, theta_dot, theta_ddot) method, got {motion!r}"
         )
     period = 1.0 / f
     if dt is None:
@@ -404,59 +378,29 @@ def simulate(
         step = _check_real("dt", dt, 0.0, period / 4.0)
     n_steps = int(math.ceil(n_cycles * period / step - 1e-9))
 
-    motion = HarmonicPitch(math.radians(th0_deg), f, ramp_time_s=ramp * period)
+    if motion is None:
+        motion = HarmonicPitch(math.radians(th0_deg), f, ramp_time_s=ramp * period)
     t = np.arange(n_steps + 1) * step
-    theta, theta_dot, theta_ddot = motion.evaluate(t)
-    if fidelity == "fast":
-        from piezotail_env.fast import FastCoupledSolver
-
-        solver = FastCoupledSolver(config, r, step)
-    elif fidelity == "medium":
-        from piezotail_env.medium import medium_solver
-
-        solver = medium_solver(config, r, step)
-    else:
-        solver = CoupledSolver(config, r, step, fluid=fluid, wake=wake)
-
-    n = solver.beam.n_dof
-    q = np.zeros((n_steps + 1, n))
-    qd = np.zeros((n_steps + 1, n))
-    hist = {k: np.zeros(n_steps + 1) for k in (
-        "voltage", "torque", "thrust", "lateral", "p_in", "p_fluid", "p_out", "iters", "gmax")}  # fmt: skip
-    rec = solver.reset(theta_ddot[0])
-    hist["torque"][0] = rec.root_torque_n_m
-    steps = range(1, n_steps + 1)
-    if fidelity == "fast":  # the whole run in one numba call: no Python per step
-        out = solver.run(theta[1:], theta_dot[1:], theta_ddot[1:])
-        q[1:], qd[1:] = solver.q_history, solver.v_history
-        for j, key in enumerate(("thrust", "lateral", "p_in", "p_fluid", "torque", "voltage")):
-            hist[key][1:] = out[:, j]
-        hist["p_out"][1:] = out[:, 0] * config.freestream_speed_m_s
-        hist["iters"][1:] = 1.0
-        steps = range(0)
-    if progress and steps:
+    theta, theta_dot, theta_ddot = (np.asarray(x, dtype=np.float64) for x in motion.evaluate(t))
+    solver = make_solver(spec.name, config, step, r, fluid=fluid, wake=wake)
+    # one stepping loop for every fidelity: a cycle per advance() call (the progress bar's unit)
+    parts = [solver.reset(float(theta_ddot[0]))]
+    per_call = max(1, int(round(period / step)))
+    bar = None
+    if progress:
         from tqdm.auto import tqdm
 
-        steps = tqdm(steps, desc=f"simulate {f:g} Hz ({fluid}, {fidelity})", unit="step")
-    for i in steps:
-        rec = solver.step(theta[i], theta_dot[i], theta_ddot[i])
-        s = rec.state
-        s.t = t[i]
-        q[i], qd[i] = s.q, s.v
-        hist["voltage"][i] = s.voltage
-        hist["torque"][i] = rec.root_torque_n_m
-        hist["thrust"][i] = rec.thrust_n
-        hist["lateral"][i] = rec.lateral_force_n
-        hist["p_in"][i] = rec.input_power_w
-        hist["p_fluid"][i] = rec.fluid_power_w
-        hist["p_out"][i] = rec.propulsive_power_w
-        hist["iters"][i] = rec.newton_iterations
-        if solver.uvlm is not None:
-            hist["gmax"][i] = solver.uvlm.max_wake_circulation()
-    wake_gamma = wake_verts = None
-    if solver.uvlm is not None:
-        wake_gamma = solver.uvlm.wake_circulation()
-        wake_verts = solver.uvlm.wake_vertices()
+        bar = tqdm(total=n_steps, desc=f"simulate {f:g} Hz ({fluid}, {fidelity})", unit="step")
+    for i in range(1, n_steps + 1, per_call):
+        j = min(i + per_call, n_steps + 1)
+        parts.append(solver.advance(theta[i:j], theta_dot[i:j], theta_ddot[i:j]))
+        if bar is not None:
+            bar.update(j - i)
+    if bar is not None:
+        bar.close()
+    rec = Trajectory.concatenate(parts)
+    snapshot = solver.wake_snapshot()
+    wake_gamma, wake_verts = snapshot if snapshot is not None else (None, None)
     return SimulationResult(
         config=config,
         frequency_hz=f,
@@ -470,19 +414,19 @@ def simulate(
         theta=theta,
         theta_dot=theta_dot,
         theta_ddot=theta_ddot,
-        q=q,
-        q_dot=qd,
-        voltage=hist["voltage"],
-        root_torque=hist["torque"],
+        q=rec.q,
+        q_dot=rec.v,
+        voltage=rec.voltage,
+        root_torque=rec.root_torque,
         wake=wake,
         fidelity=fidelity,
-        thrust=hist["thrust"],
-        lateral_force=hist["lateral"],
-        input_power=hist["p_in"],
-        fluid_power=hist["p_fluid"],
-        propulsive_power=hist["p_out"],
-        newton_iterations=hist["iters"],
-        max_wake_circulation=hist["gmax"],
+        thrust=rec.thrust,
+        lateral_force=rec.lateral_force,
+        input_power=rec.input_power,
+        fluid_power=rec.fluid_power,
+        propulsive_power=rec.propulsive_power,
+        newton_iterations=rec.newton_iterations,
+        max_wake_circulation=rec.max_wake_circulation,
         wake_circulation=wake_gamma,
         wake_vertices=wake_verts,
     )

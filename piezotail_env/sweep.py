@@ -28,7 +28,7 @@ __all__ = ["Case", "run_case", "run_sweep", "write_rows", "default_workers"]
 
 #: Arguments of a case forwarded to :func:`simulate` (the rest build the config).
 _SIM_KEYS = ("frequency_hz", "pitch_amplitude_deg", "load_resistance_ohm", "cycles", "fluid", "dt",
-             "average_cycles", "ramp_cycles", "wake")  # fmt: skip
+             "average_cycles", "ramp_cycles", "wake", "fidelity")  # fmt: skip
 
 Case = dict[str, Any]
 
@@ -124,7 +124,7 @@ def run_sweep(
 
 def write_rows(rows: list[dict], path: str | Path, metadata: dict | None = None) -> Path:
     """Write sweep rows to CSV (case columns, then summary columns; units in the names) + JSON."""
-    from piezotail_env import __version__
+    from piezotail_env._version import __version__
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

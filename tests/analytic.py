@@ -64,14 +64,14 @@ def cantilever_roots(n: int) -> np.ndarray:
     (k - 1/2) pi, where the function changes sign.  brentq to ~1e-15 absolute.
     Known values: 1.8751040687, 4.6940911330, 7.8547574382, 10.9955407349, ...
     """
+
     def f(z):
         return math.cos(z) + 1.0 / math.cosh(z) if z < 700 else math.cos(z)
 
     out = np.empty(n)
     for k in range(1, n + 1):
         c = (k - 0.5) * math.pi
-        out[k - 1] = brentq(f, c - 0.4, c + 0.4, xtol=1e-15, rtol=4 * np.finfo(float).eps,
-                            maxiter=200)
+        out[k - 1] = brentq(f, c - 0.4, c + 0.4, xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=200)
     return out
 
 
@@ -81,13 +81,20 @@ def clamped_guided_roots(n: int) -> np.ndarray:
     Equivalent to sin z cosh z + cos z sinh z = 0, i.e. sin z + cos z tanh z = 0;
     root k lies in ((k - 1/2) pi, k pi) (2.3650, 5.4978, 8.6394, ...; -> (k - 1/4) pi).
     """
+
     def f(z):
         return math.sin(z) + math.cos(z) * math.tanh(z)
 
     out = np.empty(n)
     for k in range(1, n + 1):
-        out[k - 1] = brentq(f, (k - 0.5) * math.pi + 1e-9, k * math.pi - 1e-9, xtol=1e-15,
-                            rtol=4 * np.finfo(float).eps, maxiter=200)
+        out[k - 1] = brentq(
+            f,
+            (k - 0.5) * math.pi + 1e-9,
+            k * math.pi - 1e-9,
+            xtol=1e-15,
+            rtol=4 * np.finfo(float).eps,
+            maxiter=200,
+        )
     return out
 
 
@@ -201,12 +208,14 @@ def _spring_det(z: float, kappa: float) -> float:
     d1 = np.array([-s, c, -e, 1.0])
     d2 = np.array([-c, -s, e, 1.0])
     d3 = np.array([s, -c, -e, 1.0])
-    M = np.array([
-        [1.0, 0.0, 1.0, e],
-        [0.0, 1.0, -1.0, e],
-        ca * d2 + sa * d1,
-        d3,
-    ])
+    M = np.array(
+        [
+            [1.0, 0.0, 1.0, e],
+            [0.0, 1.0, -1.0, e],
+            ca * d2 + sa * d1,
+            d3,
+        ]
+    )
     return float(np.linalg.det(M))
 
 
@@ -230,8 +239,17 @@ def spring_tip_frequencies_hz(EI: float, m: float, L: float, k_rot: float, n: in
         if f_lo == 0.0:
             roots.append(z_lo)
         elif f_lo * f_hi < 0:
-            roots.append(brentq(_spring_det, z_lo, z_hi, args=(kappa,), xtol=1e-15,
-                                rtol=4 * np.finfo(float).eps, maxiter=200))
+            roots.append(
+                brentq(
+                    _spring_det,
+                    z_lo,
+                    z_hi,
+                    args=(kappa,),
+                    xtol=1e-15,
+                    rtol=4 * np.finfo(float).eps,
+                    maxiter=200,
+                )
+            )
         z_lo, f_lo = z_hi, f_hi
     z = np.array(roots[:n])
     return z**2 / L**2 * math.sqrt(EI / m) / (2.0 * math.pi)
@@ -277,11 +295,18 @@ def _power(V: complex, R: float) -> float:
 
 def _make_response(omega, theta0, R, tip_slope, tip_defl, V, dslope, shape):
     return HarmonicResponse(
-        omega=float(omega), theta0=float(theta0), R=float(R),
-        tip_slope=complex(tip_slope), tip_deflection=complex(tip_defl), voltage=complex(V),
+        omega=float(omega),
+        theta0=float(theta0),
+        R=float(R),
+        tip_slope=complex(tip_slope),
+        tip_deflection=complex(tip_defl),
+        voltage=complex(V),
         delta_slope=complex(dslope),
-        tip_slope_amp=abs(tip_slope), tip_deflection_amp=abs(tip_defl), voltage_amp=abs(V),
-        power_mean_w=_power(V, R), shape=shape,
+        tip_slope_amp=abs(tip_slope),
+        tip_deflection_amp=abs(tip_defl),
+        voltage_amp=abs(V),
+        power_mean_w=_power(V, R),
+        shape=shape,
     )
 
 
@@ -296,7 +321,7 @@ def _check_electrodes(L, x1, x2):
 # ---------------------------------------------------------------------------
 # 4. Exact (continuum) harmonic solution
 # ---------------------------------------------------------------------------
-_KRYLOV_MAX = 2.5      # |beta| * segment length below which the Krylov series basis is used
+_KRYLOV_MAX = 2.5  # |beta| * segment length below which the Krylov series basis is used
 _NSERIES = 16
 _FACT = np.array([math.factorial(i) for i in range(4 * _NSERIES + 4)], dtype=float)
 
@@ -314,7 +339,7 @@ class _SegmentBasis:
     def __init__(self, q: complex, ell: float):
         self.q = complex(q)
         self.ell = float(ell)
-        beta = self.q ** 0.25
+        beta = self.q**0.25
         self.krylov = abs(beta) * ell <= _KRYLOV_MAX
         if not self.krylov:
             self.lam = np.array([beta, -beta, 1j * beta, -1j * beta])
@@ -364,8 +389,8 @@ def _exact_solution(EI, m, L, Theta, Cp, R, omega, theta0, x1, x2, a, b):
     if omega <= 0:
         raise ValueError("omega must be > 0")
     D = EI * (1.0 + 1j * omega * b)
-    q = m * (omega**2 - 1j * omega * a) / D                     # beta^4
-    c_p = theta0 * omega / (omega - 1j * a)                     # particular w_p = c_p x
+    q = m * (omega**2 - 1j * omega * a) / D  # beta^4
+    c_p = theta0 * omega / (omega - 1j * a)  # particular w_p = c_p x
     nodes = [0.0]
     if x1 > 0.0:
         nodes.append(x1)
@@ -376,7 +401,7 @@ def _exact_solution(EI, m, L, Theta, Cp, R, omega, theta0, x1, x2, a, b):
     nseg = nodes.size - 1
     segs = [_SegmentBasis(q, nodes[s + 1] - nodes[s]) for s in range(nseg)]
     mids = 0.5 * (nodes[:-1] + nodes[1:])
-    chi = ((mids > x1) & (mids < x2)).astype(float)             # electrode indicator
+    chi = ((mids > x1) & (mids < x2)).astype(float)  # electrode indicator
     N = 4 * nseg + 1
     iV = 4 * nseg
     A = np.zeros((N, N), dtype=complex)
@@ -395,26 +420,26 @@ def _exact_solution(EI, m, L, Theta, Cp, R, omega, theta0, x1, x2, a, b):
             left = segs[s - 1](ellL, k)[0]
             right = segs[s](0.0, k)[0]
             if k == 2:
-                A[row, 4 * s:4 * s + 4] = D * right
-                A[row, 4 * (s - 1):4 * s] = -D * left
+                A[row, 4 * s : 4 * s + 4] = D * right
+                A[row, 4 * (s - 1) : 4 * s] = -D * left
                 A[row, iV] = Theta * (chi[s] - chi[s - 1])
             else:
-                A[row, 4 * s:4 * s + 4] = right
-                A[row, 4 * (s - 1):4 * s] = -left
+                A[row, 4 * s : 4 * s + 4] = right
+                A[row, 4 * (s - 1) : 4 * s] = -left
             row += 1
     # free end: D w''(L) + Theta V chi(L-) = 0, w'''(L) = 0
     sl = nseg - 1
-    A[row, 4 * sl:4 * sl + 4] = D * segs[sl](segs[sl].ell, 2)[0]
+    A[row, 4 * sl : 4 * sl + 4] = D * segs[sl](segs[sl].ell, 2)[0]
     A[row, iV] = Theta * chi[sl]
     row += 1
-    A[row, 4 * sl:4 * sl + 4] = segs[sl](segs[sl].ell, 3)[0]
+    A[row, 4 * sl : 4 * sl + 4] = segs[sl](segs[sl].ell, 3)[0]
     row += 1
 
     # circuit: V (1/R + i w Cp) = i w Theta (w'(x2) - w'(x1)); particular part cancels
     def slope_row(xp):
         v = np.zeros(N, dtype=complex)
         s = int(np.clip(np.searchsorted(nodes, xp, side="right") - 1, 0, nseg - 1))
-        v[4 * s:4 * s + 4] = segs[s](xp - nodes[s], 1)[0]
+        v[4 * s : 4 * s + 4] = segs[s](xp - nodes[s], 1)[0]
         return v
 
     if R == 0:
@@ -446,8 +471,9 @@ def _exact_solution(EI, m, L, Theta, Cp, R, omega, theta0, x1, x2, a, b):
     return V, shape, nodes, x1, x2, segs
 
 
-def harmonic_response_exact(EI, m, L, Theta, Cp, R, omega, theta0, x1=0.0, x2=None,
-                            a=0.0, b=0.0) -> HarmonicResponse:
+def harmonic_response_exact(
+    EI, m, L, Theta, Cp, R, omega, theta0, x1=0.0, x2=None, a=0.0, b=0.0
+) -> HarmonicResponse:
     """Exact steady harmonic solution (no modal truncation) of the coupled beam-circuit
     system of the module docstring (paper eqs. 17, 20, 23-26 with T = F_H = 0).
 
@@ -467,8 +493,7 @@ def harmonic_response_exact(EI, m, L, Theta, Cp, R, omega, theta0, x1=0.0, x2=No
     x1, x2 [m] electrode ends (x2=None -> L), a [1/s], b [s] Rayleigh coefficients
     (2 zeta_r omega_r = a + b omega_r^2).  Returns :class:`HarmonicResponse`.
     """
-    V, shape, nodes, x1, x2, _ = _exact_solution(EI, m, L, Theta, Cp, R, omega, theta0,
-                                                 x1, x2, a, b)
+    V, shape, nodes, x1, x2, _ = _exact_solution(EI, m, L, Theta, Cp, R, omega, theta0, x1, x2, a, b)
     tip = shape(np.array([L]), 1)[0]
     tipw = shape(np.array([L]), 0)[0]
     ds = shape(np.array([x2]), 1)[0] - shape(np.array([x1]), 1)[0]
@@ -497,9 +522,22 @@ def _static_slope_per_volt(EI, L, Theta, x1, x2, x):
 # ---------------------------------------------------------------------------
 # 5. Modal (Erturk-Inman) harmonic solution
 # ---------------------------------------------------------------------------
-def harmonic_response_modal(EI, m, L, Theta, Cp, R, omega, theta0, x1=0.0, x2=None,
-                            a=0.0, b=0.0, n_modes=40, residual_correction=False
-                            ) -> HarmonicResponse:
+def harmonic_response_modal(
+    EI,
+    m,
+    L,
+    Theta,
+    Cp,
+    R,
+    omega,
+    theta0,
+    x1=0.0,
+    x2=None,
+    a=0.0,
+    b=0.0,
+    n_modes=40,
+    residual_correction=False,
+) -> HarmonicResponse:
     """Same problem as :func:`harmonic_response_exact` by modal expansion with the
     clamped-free modes of :func:`cantilever_modes` (Erturk & Inman distributed-parameter
     model, the paper's ref. [40]):
@@ -527,7 +565,7 @@ def harmonic_response_modal(EI, m, L, Theta, Cp, R, omega, theta0, x1=0.0, x2=No
     fr = modal_load_factors(L, m, n_modes)
     chi = Theta * (dphi[:, 1] - dphi[:, 0])
     Dl = wr2 * (1.0 + 1j * omega * b) - omega**2 + 1j * omega * a
-    tht = -omega**2 * theta0                                    # theta_tt phasor
+    tht = -(omega**2) * theta0  # theta_tt phasor
     # response quantity Q(x) = P_Q theta_tt + S_Q V for Q in {w'(x1), w'(x2), w'(L), w(L)}
     rows = np.vstack([dphi[:, 0], dphi[:, 1], dphi[:, 2], phi[:, 2]])
     P = rows @ (fr / Dl)
@@ -536,8 +574,7 @@ def harmonic_response_modal(EI, m, L, Theta, Cp, R, omega, theta0, x1=0.0, x2=No
         kb = 1.0 + 1j * omega * b
         xs = pts
         P[:3] += (static_tip_slope_per_theta_tt(EI, m, L, xs) - dphi.T @ (fr / wr2)) / kb
-        S[:3] += (_static_slope_per_volt(EI, L, Theta, x1, x2, xs)
-                  + dphi.T @ (chi / wr2)) / kb
+        S[:3] += (_static_slope_per_volt(EI, L, Theta, x1, x2, xs) + dphi.T @ (chi / wr2)) / kb
     dP = P[1] - P[0]
     dS = S[1] - S[0]
     if R == 0:
@@ -559,8 +596,9 @@ def harmonic_response_modal(EI, m, L, Theta, Cp, R, omega, theta0, x1=0.0, x2=No
 # ---------------------------------------------------------------------------
 # 6. Mean power delivered by the root
 # ---------------------------------------------------------------------------
-def mean_root_power_w(EI, m, L, Theta, Cp, R, omega, theta0, x1=0.0, x2=None,
-                      a=0.0, b=0.0, n_gauss=None, return_parts=False):
+def mean_root_power_w(
+    EI, m, L, Theta, Cp, R, omega, theta0, x1=0.0, x2=None, a=0.0, b=0.0, n_gauss=None, return_parts=False
+):
     """Mean power [W] the pitching root delivers in steady state = mean dissipation:
 
         P = |V|^2/(2R) + 0.5 omega^2 [ a int m |w|^2 dx + b EI int |w''|^2 dx ]
@@ -570,8 +608,7 @@ def mean_root_power_w(EI, m, L, Theta, Cp, R, omega, theta0, x1=0.0, x2=None,
     segment (n_gauss points per segment, default 60 + 8 |beta| ell).
     With return_parts=True returns (total, electrical, mass_damping, stiffness_damping).
     """
-    V, shape, nodes, x1, x2, segs = _exact_solution(EI, m, L, Theta, Cp, R, omega, theta0,
-                                                    x1, x2, a, b)
+    V, shape, nodes, x1, x2, segs = _exact_solution(EI, m, L, Theta, Cp, R, omega, theta0, x1, x2, a, b)
     Iw = 0.0
     Ik = 0.0
     for s in range(nodes.size - 1):

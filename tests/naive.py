@@ -1,12 +1,15 @@
 """Slow, obviously correct numpy twins of the UVLM kernels (for tests only).
 
 Each function follows the textbook formula ring by ring and leg by leg, without the unique-segment
-bookkeeping, the ring buffer or the branch-free tricks of ``piezotail_env.uvlm.kernels``.
+bookkeeping, the ring buffer or the branch-free tricks of ``piezotail_env.fluid.uvlm.kernels``.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from piezotail_env.solvers.fast import FastCoupledSolver
+from piezotail_env.solvers.reference import StepRecord
 
 
 def segment_velocity(p, a, b, gamma=1.0, core=0.0):
@@ -169,3 +172,86 @@ def build_geometry(st, theta, q):
         "r_col_cross": r_cross, "bn_theta": np.einsum("kd,kd->k", r_cross, normals),
         "bn_q": np.array(bn_q).reshape(len(colloc), st.n_dof), "z_body": z_body,
     }  # fmt: skip
+
+
+class NaiveFastSolver(FastCoupledSolver):
+    """The fast fidelity step by step in Python: the twin of the numba interval kernel
+    (:func:`piezotail_env.solvers.fast_kernel.run_interval`), written from the model's equations
+    with the general :class:`~piezotail_env.structure.newmark.NewmarkIntegrator` (docs/fast.md).
+    ``step`` returns a :class:`~piezotail_env.solvers.reference.StepRecord`."""
+
+    def _wake_term(self) -> np.ndarray:
+        """[A0^-1 W gamma_w ; V_z(legs) of the wake] (2K,) from the lumped groups (newest first)."""
+        ops = self.ops
+        cap = ops.capacity
+        slots = (self.head[0] - np.arange(cap) + cap) % cap
+        g = self.gw[slots]
+        rel = np.arange(cap) - np.repeat(ops.group_centre, np.diff(ops.group_start))
+        s0 = np.add.reduceat(g, ops.group_start[:-1], axis=0)
+        s1 = np.add.reduceat(g * rel[:, None], ops.group_start[:-1], axis=0)
+        return np.einsum("gj,gjr->r", s0, ops.wake_a) + np.einsum("gj,gjr->r", s1, ops.wake_b)
+
+    def step(self, theta1: float, theta_dot1: float, theta_ddot1: float) -> StepRecord:
+        """Advance to t + dt under the root pitch (theta, theta_t, theta_tt) at the new level."""
+        if self.state is None:
+            raise RuntimeError("call reset() before step()")
+        ops, beam = self.ops, self.beam
+        k = ops.n_panels
+        s0 = self.state
+        self.step_index += 1
+        ww = self._wake_term()
+        c_n = theta1 * ops.g_theta + theta_dot1 * ops.g_thetad - ww[:k]
+        if beam.n_dof:
+            force = ops.p_gen @ c_n + ops.q_hist @ (-4.0 * self.g0 + self.g1)
+            s1 = self.integrator.step(
+                s0, theta_dot1, theta_ddot1, force=force, added_damping=self.c_a, added_stiffness=self.k_a
+            )
+            gam = c_n + ops.z_q @ s1.q + ops.z_v @ s1.v
+        else:
+            s1 = self.integrator.step(s0, theta_dot1, theta_ddot1)
+            gam = c_n
+        loads = self._loads(gam, ww[k:], theta1, theta_dot1, s1)
+        torque = self.integrator.root_torque(s1, theta_dot1, theta_ddot1) - loads["moment"]
+        # accept: history, shed
+        self.g1, self.g0 = self.g0, gam
+        cap = ops.capacity
+        self.head[0] = (self.head[0] + 1) % cap
+        self.gw[self.head[0]] = gam[(ops.nx - 1) * ops.ny :]
+        self.last_circulation = gam
+        self.state = s1
+        return StepRecord(
+            state=s1,
+            root_torque_n_m=float(torque),
+            thrust_n=loads["thrust"],
+            lateral_force_n=loads["lateral"],
+            input_power_w=loads["p_in"],
+            fluid_power_w=loads["p_fluid"],
+            propulsive_power_w=loads["thrust"] * ops.speed,
+            newton_iterations=1,
+        )
+
+    def _loads(self, gam, vz_wake, theta, theta_dot, s1) -> dict:
+        ops = self.ops
+        ny, rho = ops.ny, ops.rho
+        n = ops.n_dof
+        qd = s1.v if n else np.zeros(0)
+        q = s1.q if n else np.zeros(0)
+        v_leg = np.repeat(-ops.x_span * theta_dot + ops.n_span @ qd, ny)
+        v_ld = np.repeat(-ops.x_load * theta_dot + ops.n_load @ qd, ny)
+        slope_ld = np.repeat(-theta + ops.dn_load @ q, ny)
+        gnet = ops.net @ gam
+        vz = ops.vb @ gam + vz_wake - v_leg
+        l_y = np.tile(ops.span_len, ops.nx)
+        fz_leg = rho * ops.speed * gnet * l_y
+        fz_uns = ops.fz_uns @ (3.0 * gam - 4.0 * self.g0 + self.g1)
+        fx = -np.sum(rho * gnet * l_y * vz) - np.sum(fz_uns * slope_ld)
+        x_leg = np.repeat(ops.x_span, ny)
+        x_ld = np.repeat(ops.x_load, ny)
+        my = -float(x_leg @ fz_leg + x_ld @ fz_uns)
+        return {
+            "thrust": float(-fx),
+            "lateral": float(fz_leg.sum() + fz_uns.sum()),
+            "moment": my,
+            "p_in": -my * theta_dot,
+            "p_fluid": -float(fz_leg @ v_leg + fz_uns @ v_ld),
+        }

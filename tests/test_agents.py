@@ -185,8 +185,26 @@ def test_resume_continues_from_a_checkpoint(trained_run, tmp_path):
     files = resolve_model_files(ckpt)
     assert files.vec_normalize.name == "ppo_vecnormalize_64_steps.pkl" and files.run_dir == run
     # the task, env kwargs and hyperparameters come from the run; --out defaults to the run folder
-    assert tr.main(["--resume", str(ckpt), "--timesteps", "64", "--no-progress-bar", "--verbose", "0",
-                    "--eval-freq", "0", "--checkpoint-freq", "0", "--hyperparams", "learning_rate=1e-4"]) == 0
+    assert (
+        tr.main(
+            [
+                "--resume",
+                str(ckpt),
+                "--timesteps",
+                "64",
+                "--no-progress-bar",
+                "--verbose",
+                "0",
+                "--eval-freq",
+                "0",
+                "--checkpoint-freq",
+                "0",
+                "--hyperparams",
+                "learning_rate=1e-4",
+            ]
+        )
+        == 0
+    )
     cfg = json.loads((run / "run_config.json").read_text())
     assert cfg["num_timesteps"] == 128 and len(cfg["sessions"]) == 2
     assert cfg["sessions"][1]["start_num_timesteps"] == 64 and cfg["sessions"][1]["resumed_from"] == str(ckpt)
@@ -335,3 +353,10 @@ def test_report_mean_and_confidence_interval_across_seeds(tmp_path, capsys):
     assert "PPO / baseline = 1.000" in out and "| PPO 0 | 10.0 |" in out
     with pytest.raises(SystemExit):
         report.main([str(tmp_path / "missing.json")])
+
+
+def test_every_registered_task_has_hyperparameters():
+    from agents.hyperparams import HYPERPARAMS
+    from piezotail_env.tasks import TASKS
+
+    assert set(TASKS) == set(HYPERPARAMS)

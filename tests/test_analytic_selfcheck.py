@@ -19,7 +19,7 @@ import analytic as an  # noqa: E402
 
 L, M, EI, THETA, CP = 0.09, 0.178443, 0.0411398, 8.9619e-5, 6.4056e-7
 TH0 = 0.1
-W1 = an.cantilever_roots(1)[0] ** 2 / L**2 * math.sqrt(EI / M)   # rad/s
+W1 = an.cantilever_roots(1)[0] ** 2 / L**2 * math.sqrt(EI / M)  # rad/s
 
 
 def rel(a, b):
@@ -31,8 +31,14 @@ def rel(a, b):
 # ---------------------------------------------------------------------------
 def test_cantilever_roots_known_values():
     z = an.cantilever_roots(6)
-    ref = [1.8751040687119611, 4.6940911329741746, 7.8547574382376126,
-           10.995540734875467, 14.137168391046470, 17.278759532088236]
+    ref = [
+        1.8751040687119611,
+        4.6940911329741746,
+        7.8547574382376126,
+        10.995540734875467,
+        14.137168391046470,
+        17.278759532088236,
+    ]
     np.testing.assert_allclose(z, ref, rtol=0, atol=1e-12)
     z = an.cantilever_roots(40)
     assert np.all(np.abs(1 + np.cos(z) * np.cosh(z)) / np.cosh(z) < 1e-13)
@@ -50,7 +56,7 @@ def test_first_frequency_paper():
 
 
 def test_modes_orthonormal_and_bcs():
-    n = 30                                          # beta L up to ~ 92
+    n = 30  # beta L up to ~ 92
     x, wq = np.polynomial.legendre.leggauss(600)
     x = 0.5 * L * (x + 1)
     wq = 0.5 * L * wq
@@ -94,12 +100,10 @@ def test_modal_load_factor_closed_form():
 # ---------------------------------------------------------------------------
 def test_spring_tip_limits():
     f_cant = an.cantilever_roots(5) ** 2 / L**2 * math.sqrt(EI / M) / (2 * np.pi)
-    np.testing.assert_allclose(an.spring_tip_frequencies_hz(EI, M, L, 0.0, 5), f_cant,
-                               rtol=1e-13)
+    np.testing.assert_allclose(an.spring_tip_frequencies_hz(EI, M, L, 0.0, 5), f_cant, rtol=1e-13)
     zg = an.clamped_guided_roots(5)
     f_guid = zg**2 / L**2 * math.sqrt(EI / M) / (2 * np.pi)
-    np.testing.assert_allclose(an.spring_tip_frequencies_hz(EI, M, L, np.inf, 5), f_guid,
-                               rtol=1e-13)
+    np.testing.assert_allclose(an.spring_tip_frequencies_hz(EI, M, L, np.inf, 5), f_guid, rtol=1e-13)
     big = an.spring_tip_frequencies_hz(EI, M, L, 1e7 * EI / L, 5)
     np.testing.assert_allclose(big, f_guid, rtol=1e-6)
     # monotone in k_rot, bounded by the two limits
@@ -124,11 +128,20 @@ def test_spring_tip_small_k_perturbation():
 # exact harmonic solution vs modal expansion
 # ---------------------------------------------------------------------------
 W_R = 2 * np.pi * an.spring_tip_frequencies_hz(EI, M, L, 0.0, 4)
-OMEGAS = [0.05 * W1, 0.5 * W1, 0.9 * W1, 1.1 * W1, 0.5 * (W_R[0] + W_R[1]),
-          0.5 * (W_R[1] + W_R[2]), 0.5 * (W_R[2] + W_R[3])]
-CASES = [(x1, x2, a, b) for (x1, x2) in [(0.0, None), (0.01, 0.06), (0.0, 0.045),
-                                          (0.03, L)]
-         for (a, b) in [(0.0, 0.0), (3.0, 2e-5)]]
+OMEGAS = [
+    0.05 * W1,
+    0.5 * W1,
+    0.9 * W1,
+    1.1 * W1,
+    0.5 * (W_R[0] + W_R[1]),
+    0.5 * (W_R[1] + W_R[2]),
+    0.5 * (W_R[2] + W_R[3]),
+]
+CASES = [
+    (x1, x2, a, b)
+    for (x1, x2) in [(0.0, None), (0.01, 0.06), (0.0, 0.045), (0.03, L)]
+    for (a, b) in [(0.0, 0.0), (3.0, 2e-5)]
+]
 
 
 def _tip_tail_per_volt(x1, x2, n):
@@ -154,18 +167,17 @@ def test_plain_modal_tip_slope_error_is_the_truncation_tail():
 def test_exact_vs_modal(R, x1, x2, a, b):
     for om in OMEGAS:
         e = an.harmonic_response_exact(EI, M, L, THETA, CP, R, om, TH0, x1, x2, a, b)
-        d = an.harmonic_response_modal(EI, M, L, THETA, CP, R, om, TH0, x1, x2, a, b,
-                                       n_modes=40)
-        c = an.harmonic_response_modal(EI, M, L, THETA, CP, R, om, TH0, x1, x2, a, b,
-                                       n_modes=40, residual_correction=True)
+        d = an.harmonic_response_modal(EI, M, L, THETA, CP, R, om, TH0, x1, x2, a, b, n_modes=40)
+        c = an.harmonic_response_modal(
+            EI, M, L, THETA, CP, R, om, TH0, x1, x2, a, b, n_modes=40, residual_correction=True
+        )
         # plain 40-mode series: voltage within 0.1 %; the slope series driven by the
         # electrode couples converges like 1/N, so the tip slope is within 0.1 % plus the
         # (predicted) quasi-static tail of the truncated modes times V.  That tail only
         # matters where the tip slope itself nearly vanishes (x1=0.03, x2=L, om ~ 11.9 w1:
         # 4.5 % relative there); everywhere else the tip slope is within 0.1 %.
         tail = _tip_tail_per_volt(x1, x2, 40)
-        assert abs(d.tip_slope - e.tip_slope) < (1e-3 * abs(e.tip_slope)
-                                                 + 1.2 * abs(tail * e.voltage)), om
+        assert abs(d.tip_slope - e.tip_slope) < (1e-3 * abs(e.tip_slope) + 1.2 * abs(tail * e.voltage)), om
         assert rel(d.voltage, e.voltage) < 1e-3, om
         assert rel(d.tip_deflection, e.tip_deflection) < 1e-3, om
         # with the static residual of the truncated modes (mode acceleration): <= 1e-6
@@ -181,8 +193,9 @@ def test_exact_vs_modal_high_frequency():
     om = 0.5 * (z[19] ** 2 + z[20] ** 2) / L**2 * math.sqrt(EI / M)
     for x1, x2 in [(0.0, None), (0.01, 0.06)]:
         e = an.harmonic_response_exact(EI, M, L, THETA, CP, 1e4, om, TH0, x1, x2, 1.0, 1e-6)
-        c = an.harmonic_response_modal(EI, M, L, THETA, CP, 1e4, om, TH0, x1, x2, 1.0, 1e-6,
-                                       n_modes=120, residual_correction=True)
+        c = an.harmonic_response_modal(
+            EI, M, L, THETA, CP, 1e4, om, TH0, x1, x2, 1.0, 1e-6, n_modes=120, residual_correction=True
+        )
         assert np.isfinite(e.tip_slope)
         assert rel(c.tip_slope, e.tip_slope) < 1e-6
         assert rel(c.voltage, e.voltage) < 1e-6
@@ -223,10 +236,10 @@ def test_exact_satisfies_jump_and_boundary_conditions():
 def test_static_limit_short_circuit():
     for om in [1e-2 * W1, 1e-3 * W1]:
         e = an.harmonic_response_exact(EI, M, L, THETA, CP, 0.0, om, TH0)
-        qs = om**2 * TH0 * M * L**4 / (8 * EI)          # p0 L^3/(8 EI), p0 = m om^2 theta0 L
+        qs = om**2 * TH0 * M * L**4 / (8 * EI)  # p0 L^3/(8 EI), p0 = m om^2 theta0 L
         assert e.voltage == 0
         assert rel(e.tip_slope_amp, qs) < 2 * (om / W1) ** 2 + 1e-9
-        assert e.tip_slope.real < 0                      # lags the root: w'(L) ~ -theta_tt
+        assert e.tip_slope.real < 0  # lags the root: w'(L) ~ -theta_tt
     assert an.static_tip_slope_per_theta_tt(EI, M, L) == pytest.approx(M * L**4 / (8 * EI))
 
 
@@ -235,17 +248,18 @@ def test_static_limit_with_electrodes():
     om = 1e-3 * W1
     for x1, x2 in [(0.0, L), (0.01, 0.06)]:
         e = an.harmonic_response_exact(EI, M, L, THETA, CP, np.inf, om, TH0, x1, x2)
-        sm = (an.static_tip_slope_per_theta_tt(EI, M, L, x2)
-              - an.static_tip_slope_per_theta_tt(EI, M, L, x1))
-        tht = -om**2 * TH0
+        sm = an.static_tip_slope_per_theta_tt(EI, M, L, x2) - an.static_tip_slope_per_theta_tt(EI, M, L, x1)
+        tht = -(om**2) * TH0
         V = THETA * sm * tht / (CP + THETA**2 * (x2 - x1) / EI)
         assert rel(e.voltage, V) < 1e-5
 
 
 def test_resistance_limits():
     om = 0.7 * W1
-    Vs = [an.harmonic_response_exact(EI, M, L, THETA, CP, R, om, TH0).voltage
-          for R in [1e-3, 1e-2, 1e10, 1e12, np.inf]]
+    Vs = [
+        an.harmonic_response_exact(EI, M, L, THETA, CP, R, om, TH0).voltage
+        for R in [1e-3, 1e-2, 1e10, 1e12, np.inf]
+    ]
     e0 = an.harmonic_response_exact(EI, M, L, THETA, CP, 0.0, om, TH0)
     assert e0.voltage == 0 and e0.power_mean_w == 0
     # R -> 0: V ~ i om Theta R dslope (linear in R)
@@ -279,30 +293,42 @@ def test_open_circuit_resonance_is_spring_tip():
     f_sc = an.spring_tip_frequencies_hz(EI, M, L, 0.0, 2)
     assert np.all(f_oc > f_sc)
     for f in f_oc:
-        amp = [an.harmonic_response_exact(EI, M, L, THETA, CP, np.inf, 2 * np.pi * f * (1 + d),
-                                          TH0).tip_slope_amp for d in (-1e-4, 1e-4)]
+        amp = [
+            an.harmonic_response_exact(
+                EI, M, L, THETA, CP, np.inf, 2 * np.pi * f * (1 + d), TH0
+            ).tip_slope_amp
+            for d in (-1e-4, 1e-4)
+        ]
         # pole at f: amplitude ~ 1/|d| symmetric about it (an offset of 1e-6 f breaks it)
         assert abs(amp[0] / amp[1] - 1) < 0.03
-        off = an.harmonic_response_exact(EI, M, L, THETA, CP, np.inf, 2 * np.pi * f * 1.1,
-                                         TH0).tip_slope_amp
+        off = an.harmonic_response_exact(EI, M, L, THETA, CP, np.inf, 2 * np.pi * f * 1.1, TH0).tip_slope_amp
         assert min(amp) > 100 * off
     # short circuit: poles at the cantilever frequencies
     for f in f_sc:
-        amp = [an.harmonic_response_exact(EI, M, L, THETA, CP, 0.0, 2 * np.pi * f * (1 + d),
-                                          TH0).tip_slope_amp for d in (-1e-4, 1e-4)]
+        amp = [
+            an.harmonic_response_exact(EI, M, L, THETA, CP, 0.0, 2 * np.pi * f * (1 + d), TH0).tip_slope_amp
+            for d in (-1e-4, 1e-4)
+        ]
         assert abs(amp[0] / amp[1] - 1) < 0.03
 
 
 # ---------------------------------------------------------------------------
 # root power = dissipation = work of the inertial pitch load
 # ---------------------------------------------------------------------------
-@pytest.mark.parametrize("x1,x2,a,b,R", [(0.0, None, 0.0, 0.0, 1e4), (0.0, None, 3.0, 2e-5, 1e5),
-                                         (0.01, 0.06, 3.0, 2e-5, 1e3),
-                                         (0.0, None, 3.0, 0.0, np.inf)])
+@pytest.mark.parametrize(
+    "x1,x2,a,b,R",
+    [
+        (0.0, None, 0.0, 0.0, 1e4),
+        (0.0, None, 3.0, 2e-5, 1e5),
+        (0.01, 0.06, 3.0, 2e-5, 1e3),
+        (0.0, None, 3.0, 0.0, np.inf),
+    ],
+)
 def test_mean_root_power_energy_balance(x1, x2, a, b, R):
     for om in [0.8 * W1, 3.0 * W1]:
-        tot, pe, pa, pb = an.mean_root_power_w(EI, M, L, THETA, CP, R, om, TH0, x1, x2, a, b,
-                                               return_parts=True)
+        tot, pe, pa, pb = an.mean_root_power_w(
+            EI, M, L, THETA, CP, R, om, TH0, x1, x2, a, b, return_parts=True
+        )
         e = an.harmonic_response_exact(EI, M, L, THETA, CP, R, om, TH0, x1, x2, a, b)
         assert pe == pytest.approx(e.power_mean_w, rel=1e-14)
         assert tot == pytest.approx(pe + pa + pb)

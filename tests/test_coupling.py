@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 import piezotail_env as pt
-from piezotail_env.coupling import ConvergenceError, CoupledSolver
+from piezotail_env.fluid.uvlm import UVLMSolver
+from piezotail_env.fluid.uvlm.jacobian import FluidJacobian
 from piezotail_env.kinematics import HarmonicPitch
-from piezotail_env.uvlm import UVLMSolver
-from piezotail_env.uvlm.jacobian import FluidJacobian
+from piezotail_env.solvers.reference import ConvergenceError, CoupledSolver
 
 
 def _advanced_solver(cfg, f=6.7, steps=30):

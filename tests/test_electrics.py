@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from piezotail_env import TailConfig, electrics
+from piezotail_env import TailConfig
+from piezotail_env.structure import electrics
 
 CFG = TailConfig()
 THETA, CP = CFG.coupling_n_m_per_v, CFG.capacitance_f

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 import piezotail_env as pt
-from piezotail_env.coupling import ConvergenceError
 from piezotail_env.env import PiezoTailEnv
+from piezotail_env.solvers.reference import ConvergenceError
 
 FAST = {"config": {"n_chordwise": 4, "n_spanwise": 4, "n_elements": 4}, "steps_per_cycle": 16,
         "spin_up_cycles": 0.5}  # fmt: skip
@@ -115,8 +115,9 @@ def test_constant_command_reproduces_simulate(fidelity):
         _, _, _, _, info = env.step(action)
     cfg = env.config
     dt = 1.0 / (env.frequency_range_hz[1] * env.steps_per_cycle)
-    s = pt.simulate(cfg, f, amp, r, cycles=10, fluid="uvlm", dt=dt, average_cycles=1,
-                    fidelity=fidelity).summary()
+    s = pt.simulate(
+        cfg, f, amp, r, cycles=10, fluid="uvlm", dt=dt, average_cycles=1, fidelity=fidelity
+    ).summary()
     assert info["thrust_n"] == pytest.approx(s["thrust_n"], rel=2e-2)
     assert info["harvested_power_w"] == pytest.approx(s["harvested_power_w"], rel=2e-2)
     assert info["input_power_w"] == pytest.approx(s["input_power_w"], rel=2e-2)
@@ -170,14 +171,12 @@ def test_invalid_kwargs_raise_clear_errors(kwargs, name):
 def test_solver_failure_terminates_with_penalty_and_the_run_goes_on(monkeypatch, fidelity):
     env = make(failure_penalty=7.0, fidelity=fidelity)
     env.reset(seed=0)
-    solver = env._solver  # noqa: SLF001
+    solver = env.solver
 
     def boom(*a, **k):
-        if fidelity == "fast":
-            raise FloatingPointError("overflow in the fast kernel")
         raise ConvergenceError(1, 0.0, solver.state, 1.0)
 
-    monkeypatch.setattr(solver, "run" if fidelity == "fast" else "step", boom)
+    monkeypatch.setattr(solver, "advance", boom)
     obs, r, term, trunc, info = env.step(np.zeros(3, dtype=np.float32))
     assert term and not trunc and r == -7.0 and info["solver_failed"]
     assert env.observation_space.contains(obs)
@@ -204,7 +203,7 @@ def test_thrust_demand_changes_during_an_episode():
         _, _, _, _, info = env.step(np.zeros(3, dtype=np.float32))
         demands.append(info["thrust_demand_n"])
     assert np.ptp(demands) > 0.05 * env.thrust_reference_n
-    lo, hi = env.thrust_demand_range
+    lo, hi = env.task.thrust_demand_range
     assert all(
         lo * env.thrust_reference_n - 1e-12 <= d <= hi * env.thrust_reference_n + 1e-12 for d in demands
     )

@@ -1,15 +1,29 @@
-"""FAST fidelity (issue 5): frozen-wake linear UVLM with quadratic loads (docs/fast.md)."""
+"""The fast fidelity: frozen-wake linear UVLM with quadratic loads (docs/fast.md)."""
 
 import math
 
 import numpy as np
 import pytest
+from naive import NaiveFastSolver
 
 import piezotail_env as pt
-from piezotail_env.coupling import CoupledSolver
-from piezotail_env.fast import FastCoupledSolver, FastOperators, simulate_fast
+from piezotail_env.fluid.linear.operators import DEFAULT_WAKE_LUMPING, FastOperators, build_operators
+from piezotail_env.fluid.uvlm import UVLMSolver
+from piezotail_env.fluid.uvlm.wake import wake_groups
 from piezotail_env.kinematics import HarmonicPitch
-from piezotail_env.uvlm import UVLMSolver
+from piezotail_env.solvers import Solver
+from piezotail_env.solvers.fast import FastCoupledSolver
+from piezotail_env.solvers.reference import CoupledSolver
+
+
+def simulate_fast(cfg, f, amp, r, cycles):
+    return pt.simulate(cfg, f, amp, r, cycles=cycles, fluid="uvlm", fidelity="fast")
+
+
+def _columns(tr):
+    """(n, 6): thrust, lateral force, input power, fluid power, root torque, voltage."""
+    return np.column_stack([tr.thrust, tr.lateral_force, tr.input_power, tr.fluid_power, tr.root_torque,
+                            tr.voltage])  # fmt: skip
 
 
 def _pitch(cfg, k, amp_deg, n_steps, ramp_periods=1.0):
@@ -49,7 +63,7 @@ def test_small_amplitude_per_step_loads_match_the_reference(rigid):
     n = 2 * 96
     dt, (th, thd, thdd) = _pitch(cfg, 4.0, 0.5, n)
     ref = CoupledSolver(cfg, 2e4, dt, fluid="uvlm")
-    fs = FastCoupledSolver(cfg, 2e4, dt)
+    fs = NaiveFastSolver(cfg, 2e4, dt)
     ref.reset(thdd[0])
     fs.reset(thdd[0])
     r_hist, f_hist = [], []
@@ -79,7 +93,7 @@ def test_numba_interval_kernel_equals_the_python_step(rigid, ny, wake_chords):
     cfg = pt.TailConfig(rigid=rigid, n_spanwise=ny)
     n = 150
     dt, (th, thd, thdd) = _pitch(cfg, 6.0, 8.0, n)
-    a = FastCoupledSolver(cfg, 2e4, dt, uvlm_options={"wake_length_chords": wake_chords})
+    a = NaiveFastSolver(cfg, 2e4, dt, uvlm_options={"wake_length_chords": wake_chords})
     if wake_chords < 1.0:
         assert a.ops.capacity < n // 2
     b = FastCoupledSolver(cfg, 2e4, dt, operators=a.ops)
@@ -89,9 +103,9 @@ def test_numba_interval_kernel_equals_the_python_step(rigid, ny, wake_chords):
     py = np.array([[r.thrust_n, r.lateral_force_n, r.input_power_w, r.fluid_power_w, r.root_torque_n_m,
                     r.state.voltage] for r in recs])  # fmt: skip
     # two kernel calls (a control interval boundary in the middle) == one Python loop
-    k1 = b.run(th[1:70], thd[1:70], thdd[1:70])
-    k2 = b.run(th[70:], thd[70:], thdd[70:])
-    kern = np.concatenate([k1, k2])
+    k1 = b.advance(th[1:70], thd[1:70], thdd[1:70])
+    k2 = b.advance(th[70:], thd[70:], thdd[70:])
+    kern = np.concatenate([_columns(k1), _columns(k2)])
     scale = np.maximum(np.abs(py).max(axis=0), 1e-300)
     assert np.abs(kern - py).max(axis=0).max() / 1.0 <= 1e-10 * scale.max()
     assert np.all(np.abs(kern - py).max(axis=0) <= 1e-10 * scale)
@@ -101,20 +115,21 @@ def test_numba_interval_kernel_equals_the_python_step(rigid, ny, wake_chords):
     assert np.allclose(a.gw, b.gw, rtol=0, atol=1e-12)
 
 
-def test_interface_matches_coupled_solver():
+def test_fast_solver_implements_the_solver_protocol():
     cfg = pt.TailConfig()
     dt = pt.default_time_step(cfg, 5.0)
     fs = FastCoupledSolver(cfg, 2e4, dt)
+    assert isinstance(fs, Solver)
     with pytest.raises(RuntimeError):
-        fs.step(0.0, 0.0, 0.0)
+        fs.advance(np.zeros(1), np.zeros(1), np.zeros(1))
     rec = fs.reset(0.0)
-    assert rec.state.q.shape == (fs.beam.n_dof,)
-    assert fs.dt == dt and fs.state is rec.state
-    rec = fs.step(0.01, 0.1, 0.0)
-    assert rec.newton_iterations == 1 and rec.state.t == pytest.approx(dt)
+    assert len(rec) == 1 and rec.q.shape == (1, fs.n_dof)
+    assert fs.dt == dt and fs.wake_snapshot() is None
+    tr = fs.advance(np.array([0.01]), np.array([0.1]), np.array([0.0]))
+    assert tr.newton_iterations[0] == 1 and fs.state.t == pytest.approx(dt)
     fs.set_load_resistance(1e6)
     assert fs.load_resistance_ohm == 1e6
-    fs.step(0.02, 0.1, 0.0)
+    fs.advance(np.array([0.02]), np.array([0.1]), np.array([0.0]))
     with pytest.raises(ValueError):
         FastOperators(cfg, dt, {"te_leg_force": True})
 
@@ -176,8 +191,6 @@ def test_small_amplitude_summary_vs_reference_near_resonance(piezo, k, amp):
 
 
 def test_operator_cache_roundtrip_and_corruption(tmp_path):
-    from piezotail_env.fast import build_operators
-
     cfg = pt.TailConfig(n_spanwise=4, n_chordwise=4)
     dt = pt.default_time_step(cfg, 5.0)
     opts = {"wake_length_chords": 0.5}
@@ -194,7 +207,7 @@ def test_operator_cache_roundtrip_and_corruption(tmp_path):
     a.reset()
     b.reset()
     th = np.linspace(0.0, 0.1, 20)
-    assert np.array_equal(a.run(th, th, th), b.run(th, th, th))
+    assert np.array_equal(_columns(a.advance(th, th, th)), _columns(b.advance(th, th, th)))
     # another configuration gets another file
     build_operators(cfg.replace(fluid_density=998.0), dt, opts, cache_dir=tmp_path)
     assert len(list(tmp_path.glob("fast-*.npz"))) == 2
@@ -221,8 +234,6 @@ def test_energy_budget_closes():
 def test_wake_lumping_groups_and_error():
     """Groups grow geometrically; lumping 0 is every row exact; the default changes an 8 deg run
     at k = 6 (unimorph, near its in-water resonance) by < 1e-4 (docs/fast.md, "Wake lumping")."""
-    from piezotail_env.fast import DEFAULT_WAKE_LUMPING, wake_groups
-
     starts = wake_groups(400, 1.0, 5.0, 0.2)
     sizes = np.diff(starts)
     assert starts[0] == 0 and starts[-1] == 400 and np.all(sizes >= 1)
@@ -239,7 +250,7 @@ def test_wake_lumping_groups_and_error():
     for lumping in (0.0, DEFAULT_WAKE_LUMPING):
         fs = FastCoupledSolver(cfg, 2e4, dt, wake_lumping=lumping)
         fs.reset(thdd[0])
-        outs.append(fs.run(th[1:], thd[1:], thdd[1:]))
+        outs.append(_columns(fs.advance(th[1:], thd[1:], thdd[1:])))
         if lumping == 0.0:
             assert fs.ops.n_groups == fs.ops.capacity
         else:

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import piezotail_env as pt
-from piezotail_env.structure import build_beam, modal_analysis
+from piezotail_env.structure.beam import build_beam, modal_analysis
 
 CFG = pt.TailConfig()
 

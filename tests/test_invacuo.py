@@ -16,11 +16,14 @@ CFG = pt.TailConfig()
     [(2.0, 2e4, 30), (6.7, 1.2e5, 150), (13.0, 2e4, 150), (13.0, 1e6, 150), (20.0, 7.5e3, 150)],
 )
 def test_root_power_equals_electrical_power_over_a_steady_cycle(f, r, cycles):
-    """No damping, no fluid: mean(tau theta_t) = mean(V^2/R) over the last cycles (to 0.1 %)."""
+    """No damping, no fluid: mean(tau theta_t) = mean(V^2/R) over the last cycles: to 0.1 % with
+    both per level (the balance residual), to O((omega dt)^2) = 0.15 % at 96 steps per period
+    against the step-averaged harvest (0.09 %, 0.03 %, 0.007 % at 96, 192, 384 steps, measured at
+    6.7 Hz)."""
     s = pt.simulate(CFG, f, 8.0, r, cycles=cycles, ramp_cycles=cycles // 6).summary()
     assert s["damping_power_w"] == 0.0
-    assert s["root_power_w"] == pytest.approx(s["harvested_power_w"], rel=1e-3)
     assert abs(s["energy_balance_residual"]) < 1e-3
+    assert s["root_power_w"] == pytest.approx(s["harvested_power_w"], rel=2e-3)
 
 
 def test_energy_balance_with_structural_damping():
@@ -57,7 +60,7 @@ def test_default_time_step_rule():
 @pytest.mark.parametrize(("f", "r"), [(3.0, 1e3), (6.7, 2e4), (13.0, 1e5), (13.0, 1e8)])
 def test_simulated_voltage_follows_eq_28_from_the_simulated_slope(f, r):
     s = pt.simulate(CFG, f, 8.0, r, cycles=40, ramp_cycles=6).summary()
-    from piezotail_env.electrics import voltage_amplitude_v
+    from piezotail_env.structure.electrics import voltage_amplitude_v
 
     expected = voltage_amplitude_v(
         s["te_slope_amplitude_rad"], r, CFG.capacitance_f, CFG.coupling_n_m_per_v, 2 * math.pi * f

@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 
 import piezotail_env as pt
-from piezotail_env.medium import (
+from piezotail_env.fluid.uvlm import UVLMSolver
+from piezotail_env.fluid.uvlm.kernels import induced_velocity
+from piezotail_env.solvers.medium import (
     DEFAULT_FAR_WAKE_COARSENING,
     MEDIUM_JACOBIAN_INTERVAL,
     MEDIUM_NEWTON_TOLERANCE,
     medium_solver,
 )
-from piezotail_env.uvlm import UVLMSolver
-from piezotail_env.uvlm.kernels import induced_velocity
 
 CFG = pt.TailConfig()
 
@@ -94,8 +94,8 @@ def test_coarsening_is_validated():
 def test_a_lagged_fluid_jacobian_converges_to_the_same_step():
     """Quasi-Newton with the Jacobian rebuilt every 8 steps: the same converged trajectory (the
     Newton loop checks its own convergence), only the iteration count may change."""
-    from piezotail_env.coupling import CoupledSolver
     from piezotail_env.kinematics import HarmonicPitch
+    from piezotail_env.solvers.reference import CoupledSolver
 
     f = CFG.frequency_hz(6.0)
     dt = pt.default_time_step(CFG, f)

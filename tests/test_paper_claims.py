@@ -5,7 +5,7 @@ import math
 import pytest
 
 import piezotail_env as pt
-from piezotail_env.electrics import optimal_resistance_ohm
+from piezotail_env.structure.electrics import optimal_resistance_ohm
 
 CFG = pt.TailConfig()
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from piezotail_env import TailConfig
-from piezotail_env.structure import (
+from piezotail_env.structure.beam import (
     build_beam,
     hermite_shape_functions,
     interpolation_matrices,

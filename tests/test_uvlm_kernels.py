@@ -6,8 +6,8 @@ import naive
 import numpy as np
 import pytest
 
-from piezotail_env.uvlm import kernels as K
-from piezotail_env.uvlm.wake import WakeBuffer
+from piezotail_env.fluid.uvlm import kernels as K
+from piezotail_env.fluid.uvlm.wake import WakeBuffer
 
 RTOL = 1e-10
 

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from piezotail_env.config import TailConfig
-from piezotail_env.uvlm import UVLMSolver, default_time_step
-from piezotail_env.uvlm.cases import plate
+from piezotail_env.fluid.uvlm import UVLMSolver, default_time_step
+from piezotail_env.fluid.uvlm.cases import plate
 
 
 def _pitch(s: UVLMSolver, n: int, amp=None, omega=20.0, q_amp=None):
@@ -245,7 +245,7 @@ def test_geometry_rotation_convention():
 
 def test_flexible_geometry_follows_beam():
     """Deflection w(x) moves the collocation points along z_B by N(x) q."""
-    from piezotail_env.structure import interpolation_matrices
+    from piezotail_env.structure.beam import interpolation_matrices
 
     cfg = TailConfig()
     s = UVLMSolver(cfg)

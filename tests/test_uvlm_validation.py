@@ -11,8 +11,8 @@ import naive
 import numpy as np
 import pytest
 
-from piezotail_env.uvlm.cases import impulsive_start, pitching_means, plate, steady_lift_slope
-from piezotail_env.uvlm.theory import (
+from piezotail_env.fluid.uvlm.cases import impulsive_start, pitching_means, plate, steady_lift_slope
+from piezotail_env.fluid.uvlm.theory import (
     garrick_pitching,
     helmbold_lift_slope,
     lifting_line_lift_slope,
@@ -155,7 +155,7 @@ def test_2d_twin_with_matched_wake_lattice_converges_to_theodorsen():
 
 
 def _theodorsen_pitch_lift(k, a=-1.0):
-    from piezotail_env.uvlm.theory import theodorsen
+    from piezotail_env.fluid.uvlm.theory import theodorsen
 
     q = 1 + (0.5 - a) * 1j * k
     return math.pi * (1j * k + a * k * k) + 2 * math.pi * theodorsen(k) * q
@@ -178,7 +178,7 @@ def test_uvlm_mid_span_strip_matches_2d_twin():
 def _strip_lift(k, **kw):
     """Complex sectional lift coefficient per unit pitch of the mid-span strip of an AR 40
     plate (8 x 20) pitching about its leading edge, 64 steps per period."""
-    from piezotail_env.uvlm import UVLMSolver
+    from piezotail_env.fluid.uvlm import UVLMSolver
 
     amp, spp = math.radians(1.0), 64
     cfg = plate(40.0, 8, 20)

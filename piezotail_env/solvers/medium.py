@@ -1,9 +1,9 @@
 """The ``medium`` fidelity: the reference UVLM, geometrically nonlinear, made cheaper.
 
 Same lattice, displaced prescribed wake, loads, Newmark/circuit recursion and strongly coupled
-Newton step as the reference (``fidelity="reference"``: :class:`~piezotail_env.coupling.CoupledSolver`
-with ``fluid="uvlm"``), with two numerical settings changed, each with its convergence study in
-``docs/medium.md``:
+Newton step as the reference (``fidelity="reference"``:
+:class:`~piezotail_env.solvers.reference.CoupledSolver` with ``fluid="uvlm"``), with three numerical
+settings changed, each with its convergence study in ``docs/medium.md``:
 
 * **far-wake coarsening** (``far_wake_coarsening``, default :data:`DEFAULT_FAR_WAKE_COARSENING`):
   for the induced velocity on the body the wake's rings are amalgamated into geometric groups
@@ -24,7 +24,7 @@ than the fast model (docs/performance.md).
 from __future__ import annotations
 
 from piezotail_env.config import TailConfig
-from piezotail_env.coupling import CoupledSolver
+from piezotail_env.solvers.reference import CoupledSolver
 
 __all__ = [
     "DEFAULT_FAR_WAKE_COARSENING",
@@ -51,7 +51,7 @@ def medium_solver(
     """A :class:`CoupledSolver` of the medium fidelity (prescribed wake, coarsened far wake, Newton
     to :data:`MEDIUM_NEWTON_TOLERANCE` or the config's, whichever is looser, Jacobian rebuilt every
     :data:`MEDIUM_JACOBIAN_INTERVAL` steps). ``uvlm_options`` are
-    further :class:`~piezotail_env.uvlm.UVLMSolver` keywords (``wake_length_chords``, ...)."""
+    further :class:`~piezotail_env.fluid.uvlm.UVLMSolver` keywords (``wake_length_chords``, ...)."""
     if not isinstance(config, TailConfig):
         raise ValueError(f"config must be a TailConfig, got {type(config).__name__}")
     opts = {"far_wake_coarsening": far_wake_coarsening}

@@ -1,13 +1,13 @@
 """One strongly coupled fluid-structure-circuit time step (paper sections 2.3.1-2.3.2, eqs. 41-51).
 
-:class:`CoupledSolver` advances the beam + circuit (:mod:`piezotail_env.newmark`) together with the
+:class:`CoupledSolver` advances the beam + circuit (:mod:`piezotail_env.structure.newmark`) together with the
 fluid, with the hydrodynamic load evaluated at the new time level n+1. For ``fluid="uvlm"`` each
 step is a Newton-Raphson iteration on zeta = {q, q_t}^{n+1} (eqs. 49-50):
 
 1. predictor q_tt^{n+1} = q_tt^n;
 2. UVLM loads F* at the iterate (q*, q_t*) with the wake frozen for the step (its induced velocity
    is computed once per step);
-3. the fluid Jacobian J = dF/dq_t, built analytically from the UVLM (:mod:`piezotail_env.uvlm.jacobian`)
+3. the fluid Jacobian J = dF/dq_t, built analytically from the UVLM (:mod:`piezotail_env.fluid.uvlm.jacobian`)
    once per step: F ~ F* + J (q_t - q_t*), i.e. added damping C_a = -J, which the Newmark step folds
    into the structural matrices (added mass ~ C_a dt / 2, the reason why the mass ratio of 45
    defeats plain fixed-point coupling);
@@ -16,7 +16,8 @@ step is a Newton-Raphson iteration on zeta = {q, q_t}^{n+1} (eqs. 49-50):
 The geometric part dF/dq is left out of the Jacobian (quasi-Newton): it is small for the beam's
 small deflections. ``fluid="none"`` is one linear solve per step (in vacuo).
 
-No Gymnasium here; ``simulate`` and the environment both drive this class.
+It implements :class:`piezotail_env.solvers.base.Solver` (registered as ``"reference"`` and, with
+the numerical settings of :mod:`piezotail_env.solvers.medium`, ``"medium"``). No Gymnasium here.
 """
 
 from __future__ import annotations
@@ -27,8 +28,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from piezotail_env.config import TailConfig
-from piezotail_env.newmark import BeamState, NewmarkIntegrator
-from piezotail_env.structure import build_beam
+from piezotail_env.solvers.base import ConvergenceError, DivergenceError, Trajectory
+from piezotail_env.structure.beam import build_beam
+from piezotail_env.structure.newmark import BeamState, NewmarkIntegrator
 
 __all__ = ["FLUID_MODELS", "WAKE_MODELS", "ConvergenceError", "CoupledSolver", "StepRecord"]
 
@@ -36,26 +38,6 @@ __all__ = ["FLUID_MODELS", "WAKE_MODELS", "ConvergenceError", "CoupledSolver", "
 FLUID_MODELS = ("none", "uvlm")
 #: Wake convection models of the UVLM.
 WAKE_MODELS = ("prescribed", "free")
-
-
-class ConvergenceError(RuntimeError):
-    """The strongly coupled step did not converge within ``config.max_newton_iterations``.
-
-    :ivar step_index: index of the failed step (1 = the first step).
-    :ivar time_s: time of the new level (s).
-    :ivar state: the last iterate (:class:`~piezotail_env.newmark.BeamState`).
-    :ivar residual: the last relative change of q (eq. 51).
-    """
-
-    def __init__(self, step_index: int, time_s: float, state: BeamState, residual: float) -> None:
-        super().__init__(
-            f"coupled step {step_index} (t = {time_s:.6g} s) did not converge: relative change of q "
-            f"{residual:.3g} after the iteration cap; lower dt or raise config.max_newton_iterations"
-        )
-        self.step_index = step_index
-        self.time_s = time_s
-        self.state = state
-        self.residual = residual
 
 
 @dataclass
@@ -90,7 +72,7 @@ class CoupledSolver:
     :param dt: time step (s).
     :param fluid: "none" (in vacuo) or "uvlm".
     :param wake: "prescribed" (free-stream convection, default) or "free" (UVLM only).
-    :param uvlm_options: extra keyword arguments of :class:`~piezotail_env.uvlm.UVLMSolver`
+    :param uvlm_options: extra keyword arguments of :class:`~piezotail_env.fluid.uvlm.UVLMSolver`
         (``wake_length_chords``, ``core_radius``, ``far_wake_coarsening``, ...).
     """
 
@@ -115,8 +97,8 @@ class CoupledSolver:
         self.uvlm = None
         self.jacobian = None
         if fluid == "uvlm":
-            from piezotail_env.uvlm import UVLMSolver
-            from piezotail_env.uvlm.jacobian import FluidJacobian
+            from piezotail_env.fluid.uvlm import UVLMSolver
+            from piezotail_env.fluid.uvlm.jacobian import FluidJacobian
 
             opts = {"reuse_wake_velocity": True}
             if wake == "free":
@@ -148,18 +130,51 @@ class CoupledSolver:
         """Change R for the following steps (the circuit recursion's eta_1, eta_2, eq. 37)."""
         self.integrator = NewmarkIntegrator(self.beam, load_resistance_ohm, self.dt)
 
-    def reset(self, theta_ddot0: float = 0.0) -> StepRecord:
+    @property
+    def n_dof(self) -> int:
+        return self.beam.n_dof
+
+    def reset(self, theta_ddot0: float = 0.0) -> Trajectory:
         """Tail at rest and undeformed, fluid at rest (no wake), V = 0, at t = 0."""
         self.state = self.integrator.initial_state(theta_ddot0)
         self.step_index = 0
         self._c_a = None
         if self.uvlm is not None:
             self.uvlm.reset()
-        torque = self.integrator.root_torque(self.state, 0.0, theta_ddot0)
-        return StepRecord(self.state, torque)
+        out = Trajectory.empty(1, self.beam.n_dof)
+        out.root_torque[0] = self.integrator.root_torque(self.state, 0.0, theta_ddot0)
+        return out
+
+    def advance(self, theta: np.ndarray, theta_dot: np.ndarray, theta_ddot: np.ndarray) -> Trajectory:
+        """``len(theta)`` coupled steps (:meth:`step`), recorded (see the protocol)."""
+        n = len(theta)
+        out = Trajectory.empty(n, self.beam.n_dof)
+        for i in range(n):
+            rec = self.step(float(theta[i]), float(theta_dot[i]), float(theta_ddot[i]))
+            s = rec.state
+            if not (np.all(np.isfinite(s.q)) and math.isfinite(s.voltage) and math.isfinite(rec.thrust_n)):
+                raise DivergenceError(self.step_index, s.t, "non-finite state or load")
+            out.q[i], out.v[i], out.voltage[i] = s.q, s.v, s.voltage
+            out.root_torque[i] = rec.root_torque_n_m
+            out.thrust[i] = rec.thrust_n
+            out.lateral_force[i] = rec.lateral_force_n
+            out.input_power[i] = rec.input_power_w
+            out.fluid_power[i] = rec.fluid_power_w
+            out.propulsive_power[i] = rec.propulsive_power_w
+            out.newton_iterations[i] = rec.newton_iterations
+            if self.uvlm is not None:
+                out.max_wake_circulation[i] = self.uvlm.max_wake_circulation()
+        return out
+
+    def wake_snapshot(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The UVLM's wake circulations and vertex lines, newest first (None in vacuo)."""
+        if self.uvlm is None:
+            return None
+        return self.uvlm.wake_circulation(), self.uvlm.wake_vertices()
 
     def step(self, theta1: float, theta_dot1: float, theta_ddot1: float) -> StepRecord:
-        """Advance to t + dt under the root pitch (theta, theta_t, theta_tt) at the new level."""
+        """One coupled step to t + dt under the root pitch (theta, theta_t, theta_tt) at the new
+        level (the unit :meth:`advance` repeats)."""
         if self.state is None:
             raise RuntimeError("call reset() before step()")
         s0 = self.state

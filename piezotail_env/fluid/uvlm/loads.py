@@ -22,8 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from piezotail_env.uvlm.kernels import leg_forces
-from piezotail_env.uvlm.lattice import Geometry, Stations
+from piezotail_env.fluid.uvlm.kernels import leg_forces
+from piezotail_env.fluid.uvlm.lattice import Geometry, Stations
 
 __all__ = ["UVLMResult", "compute_loads", "segment_body_velocity"]
 

@@ -2,7 +2,7 @@
 
 Public API::
 
-    from piezotail_env.uvlm import UVLMSolver, default_time_step
+    from piezotail_env.fluid.uvlm import UVLMSolver, default_time_step
     s = UVLMSolver(cfg, dt, wake="prescribed", wake_length_chords=6.0, core_radius=1e-3)
     s.reset()
     res = s.solve(theta, theta_dot, q, q_dot)   # loads at the new level, no state change
@@ -12,8 +12,8 @@ Conventions and algorithm: ``docs/uvlm.md``; validation: ``docs/validation.md``;
 ``docs/performance.md``.
 """
 
-from piezotail_env.uvlm.loads import UVLMResult
-from piezotail_env.uvlm.solver import (
+from piezotail_env.fluid.uvlm.loads import UVLMResult
+from piezotail_env.fluid.uvlm.solver import (
     DEFAULT_CORE_RADIUS_CHORDS,
     DEFAULT_SHED_OFFSET,
     DEFAULT_WAKE_LENGTH_CHORDS,

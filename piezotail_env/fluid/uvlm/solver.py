@@ -20,13 +20,13 @@ import math
 import numpy as np
 
 from piezotail_env.config import TailConfig
-from piezotail_env.uvlm.kernels import (
+from piezotail_env.fluid.uvlm.kernels import (
     induced_velocity,
     influence_matrix,
     lattice_segment_count,
     lattice_segments,
 )
-from piezotail_env.uvlm.lattice import (
+from piezotail_env.fluid.uvlm.lattice import (
     Geometry,
     SpanMirror,
     build_geometry,
@@ -35,8 +35,8 @@ from piezotail_env.uvlm.lattice import (
     load_point_velocity,
     vertex_velocity,
 )
-from piezotail_env.uvlm.loads import UVLMResult, compute_loads, segment_body_velocity
-from piezotail_env.uvlm.wake import WakeBuffer
+from piezotail_env.fluid.uvlm.loads import UVLMResult, compute_loads, segment_body_velocity
+from piezotail_env.fluid.uvlm.wake import WakeBuffer
 
 __all__ = [
     "UVLMSolver",
@@ -109,12 +109,12 @@ class UVLMSolver:
     :param near_wake_panels: number of dx-long wake intervals lumped (>= 1).
     :param far_wake_coarsening: evaluate the far wake's induced velocity on the body with its rings
         amalgamated into geometric groups, each at most this fraction of its distance from the last
-        collocation point long (:class:`~piezotail_env.uvlm.wake.WakeBuffer`; the stored wake is
+        collocation point long (:class:`~piezotail_env.fluid.uvlm.wake.WakeBuffer`; the stored wake is
         unchanged). 0 (default) = exact; prescribed wake only. Error ~ coarsening^2
         (docs/medium.md).
     :param span_symmetry: evaluate the induced velocities on the body (wake and bound lattice, at
         the collocation points and the legs' midpoints) at the points with y <= 0 only and mirror
-        them (:class:`~piezotail_env.uvlm.lattice.SpanMirror`): exact, because the model's vortex
+        them (:class:`~piezotail_env.fluid.uvlm.lattice.SpanMirror`): exact, because the model's vortex
         system is symmetric about y = 0, and half the Biot-Savart work. False evaluates every point
         (for checking; the results agree to round-off, tested).
     """
@@ -191,7 +191,7 @@ class UVLMSolver:
         else:
             te_offset = self._shed_dist
         self.stations = build_stations(cfg, te_offset, self.tip_inset, unsteady_term == "midpoint")
-        from piezotail_env.uvlm.lattice import _extrapolated_matrices
+        from piezotail_env.fluid.uvlm.lattice import _extrapolated_matrices
 
         self._n_shed, _ = _extrapolated_matrices(np.array([cfg.chord_m + self._shed_dist]), cfg)
         self.nx, self.ny = cfg.n_chordwise, cfg.n_spanwise

@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from piezotail_env.config import TailConfig
-from piezotail_env.uvlm.solver import UVLMSolver
+from piezotail_env.fluid.uvlm.solver import UVLMSolver
 
 __all__ = ["plate", "steady_lift_slope", "impulsive_start", "pitching_means"]
 

@@ -28,8 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from piezotail_env.config import TailConfig
-from piezotail_env.structure import interpolation_matrices
-from piezotail_env.uvlm.kernels import induced_velocity, lattice_geometry
+from piezotail_env.fluid.uvlm.kernels import induced_velocity, lattice_geometry
+from piezotail_env.structure.beam import interpolation_matrices
 
 __all__ = ["Stations", "Geometry", "SpanMirror", "build_stations", "build_geometry", "rotation_y"]
 

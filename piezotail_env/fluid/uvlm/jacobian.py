@@ -22,8 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from piezotail_env.uvlm.kernels import lattice_segment_count, lattice_segments, ring_induction_matrix
-from piezotail_env.uvlm.solver import UVLMSolver
+from piezotail_env.fluid.uvlm.kernels import lattice_segment_count, lattice_segments, ring_induction_matrix
+from piezotail_env.fluid.uvlm.solver import UVLMSolver
 
 __all__ = ["FluidJacobian"]
 

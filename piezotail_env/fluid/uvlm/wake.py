@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from piezotail_env.uvlm.kernels import (
+from piezotail_env.fluid.uvlm.kernels import (
     coarse_wake_segment_count,
     coarse_wake_segments,
     lattice_segment_count,

@@ -1,15 +1,15 @@
 """Numba kernel of the FAST fidelity: many coupled steps in one call (no Python, no allocation).
 
-See :mod:`piezotail_env.fast` and ``docs/fast.md`` for the model. The kernel reproduces
-:meth:`piezotail_env.fast.FastCoupledSolver.step` to round-off; all work arrays are owned by the
-caller (:class:`~piezotail_env.fast.FastCoupledSolver` keeps them), so a call allocates nothing.
+See :mod:`piezotail_env.solvers.fast` and ``docs/fast.md`` for the model. The kernel reproduces
+:meth:`piezotail_env.solvers.fast.FastCoupledSolver.step` to round-off; all work arrays are owned by the
+caller (:class:`~piezotail_env.solvers.fast.FastCoupledSolver` keeps them), so a call allocates nothing.
 """
 
 from __future__ import annotations
 
 from numba import njit
 
-from piezotail_env.uvlm.kernels import JIT_OPTIONS
+from piezotail_env.fluid.uvlm.kernels import JIT_OPTIONS
 
 __all__ = ["run_interval", "N_OUT"]
 

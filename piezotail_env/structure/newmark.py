@@ -24,8 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from piezotail_env.electrics import circuit_coefficients
-from piezotail_env.structure import BeamModel
+from piezotail_env.structure.beam import BeamModel
+from piezotail_env.structure.electrics import circuit_coefficients
 
 __all__ = ["BeamState", "NewmarkIntegrator"]
 

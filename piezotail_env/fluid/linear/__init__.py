@@ -1,0 +1,1 @@
+"""The linear (frozen-wake) UVLM: operators and their on-disk cache (:mod:`.operators`)."""

@@ -1,0 +1,190 @@
+"""Tasks of ``PiezoTail-v0``: reward with its terms, demand schedule, the task's observation, info.
+
+A task is an object the environment holds (``env.task``); the environment knows no task by name.
+Tasks are registered by name in :data:`TASKS`; :func:`make_task` builds one. Adding a task is one
+:class:`Task` subclass here plus one :func:`register_task` call (docs/architecture.md).
+
+No physics here: a task sees the cycle statistics of each env step
+(:func:`piezotail_env.diagnostics.window_statistics`) and the env's reference scales.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+__all__ = [
+    "TASKS",
+    "RewardScales",
+    "Task",
+    "ThrustTrackingTask",
+    "TradeoffTask",
+    "make_task",
+    "register_task",
+]
+
+
+@dataclass(frozen=True)
+class RewardScales:
+    """The env's reference scales: T_ref = 1/2 rho U^2 b c (N), P_ref = T_ref U (W), and
+    ``harvest_w`` = P_h_ref (W)."""
+
+    thrust_n: float
+    power_w: float
+    harvest_w: float
+
+
+def _check_weight(name: str, value: Any) -> float:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or not math.isfinite(value)
+        or value < 0
+    ):
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    return float(value)
+
+
+def _check_range(name: str, rng: Any, lo: float, hi: float) -> tuple[float, float]:
+    try:
+        a, b = (float(rng[0]), float(rng[1]))
+    except (TypeError, ValueError, IndexError) as exc:
+        raise ValueError(f"{name} must be a pair (low, high), got {rng!r}") from exc
+    if len(rng) != 2 or not (math.isfinite(a) and math.isfinite(b)) or not (lo <= a < b <= hi):
+        raise ValueError(f"{name} must be a pair low < high within [{lo:g}, {hi:g}], got {rng!r}")
+    return a, b
+
+
+class Task:
+    """Base of every task: the reward weights and the (empty) demand schedule.
+
+    :param thrust_weight: weight of T / T_ref. :param harvest_weight: weight of P_h / P_h_ref.
+    :param effort_weight: weight of -P_in / P_ref. :param tracking_weight: weight of
+        -|T - T_d| / T_ref. :param thrust_demand_range: (low, high) demand levels (thrust
+        coefficients). :param demand_segment_steps: (low, high) steps per demand level.
+    Every task accepts every keyword (they are env keywords); each uses the ones it names.
+    """
+
+    name: ClassVar[str] = ""
+    #: one line for ``--help`` texts and docs
+    description: ClassVar[str] = ""
+
+    def __init__(
+        self,
+        *,
+        thrust_weight: float = 1.0,
+        harvest_weight: float = 1.0,
+        effort_weight: float = 0.2,
+        tracking_weight: float = 4.0,
+        thrust_demand_range: tuple[float, float] = (0.1, 0.8),
+        demand_segment_steps: tuple[int, int] = (6, 16),
+    ) -> None:
+        self.thrust_weight = _check_weight("thrust_weight", thrust_weight)
+        self.harvest_weight = _check_weight("harvest_weight", harvest_weight)
+        self.effort_weight = _check_weight("effort_weight", effort_weight)
+        self.tracking_weight = _check_weight("tracking_weight", tracking_weight)
+        self.thrust_demand_range = _check_range("thrust_demand_range", thrust_demand_range, -5.0, 5.0)
+        seg = demand_segment_steps
+        if (not isinstance(seg, (tuple, list)) or len(seg) != 2 or not all(isinstance(x, int) for x in seg)
+                or not 1 <= seg[0] <= seg[1]):  # fmt: skip
+            raise ValueError(f"demand_segment_steps must be a pair of integers 1 <= low <= high, got {seg!r}")
+        self.demand_segment_steps = (int(seg[0]), int(seg[1]))
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Start an episode (after the env drew its initial command from ``rng``)."""
+
+    def demand_coefficient(self) -> float:
+        """The current thrust demand as a thrust coefficient (observation 12); 0 = none."""
+        return 0.0
+
+    def after_step(self, rng: np.random.Generator) -> None:
+        """Advance the task's schedule by one env step."""
+
+    def reward(self, stats: dict[str, float], demand_c: float, scales: RewardScales) -> tuple[float, dict]:
+        """(reward, its terms) of one step's statistics under the demand of that step."""
+        raise NotImplementedError
+
+
+class TradeoffTask(Task):
+    """``thrust_weight T/T_ref + harvest_weight P_h/P_h_ref - effort_weight P_in/P_ref``."""
+
+    name = "tradeoff"
+    description = "trade mean thrust against harvested power and the input power it costs"
+
+    def reward(self, stats, demand_c, scales):
+        terms = {
+            "harvest": self.harvest_weight * (stats["harvested_power_w"] / scales.harvest_w),
+            "effort": -self.effort_weight * (stats["input_power_w"] / scales.power_w),
+            "thrust": self.thrust_weight * (stats["thrust_n"] / scales.thrust_n),
+        }
+        return float(sum(terms.values())), terms
+
+
+class ThrustTrackingTask(Task):
+    """``-tracking_weight |T - T_d|/T_ref + harvest_weight P_h/P_h_ref - effort_weight P_in/P_ref``;
+    the demand T_d moves smoothly (over 3 steps) between random levels drawn uniformly from
+    ``thrust_demand_range``, each held for a random number of steps in ``demand_segment_steps``."""
+
+    name = "thrust_tracking"
+    description = "track a changing thrust demand while harvesting, at little input power"
+
+    def reset(self, rng):
+        self._level_steps = 0
+        self._prev = self._next = 0.0
+        self._t = 0
+        self._new_segment(rng, first=True)
+
+    def _new_segment(self, rng: np.random.Generator, first: bool = False) -> None:
+        lo, hi = self.thrust_demand_range
+        self._prev = float(rng.uniform(lo, hi)) if first else self._next
+        self._next = float(rng.uniform(lo, hi))
+        self._level_steps = int(rng.integers(self.demand_segment_steps[0], self.demand_segment_steps[1] + 1))
+        self._t = 0
+
+    def demand_coefficient(self):
+        n = self._level_steps
+        ramp = min(3, n)
+        x = min(self._t / ramp, 1.0) if ramp > 0 else 1.0
+        s = x * x * (3.0 - 2.0 * x)
+        return self._prev + (self._next - self._prev) * s
+
+    def after_step(self, rng):
+        self._t += 1
+        if self._t >= self._level_steps:
+            self._new_segment(rng)
+
+    def reward(self, stats, demand_c, scales):
+        terms = {
+            "harvest": self.harvest_weight * (stats["harvested_power_w"] / scales.harvest_w),
+            "effort": -self.effort_weight * (stats["input_power_w"] / scales.power_w),
+            "tracking": -self.tracking_weight * abs(stats["thrust_n"] / scales.thrust_n - demand_c),
+        }
+        return float(sum(terms.values())), terms
+
+
+_TASKS: dict[str, type[Task]] = {}
+
+
+def register_task(cls: type[Task]) -> type[Task]:
+    """Register a :class:`Task` subclass under its ``name`` (new names only)."""
+    if not cls.name or cls.name in _TASKS:
+        raise ValueError(f"a task needs a new, non-empty name, got {cls.name!r}")
+    _TASKS[cls.name] = cls
+    return cls
+
+
+def make_task(name: str, **options: Any) -> Task:
+    """The task called ``name`` with the given weights and schedule options."""
+    if name not in _TASKS:
+        raise ValueError(f"task must be one of {tuple(_TASKS)}, got {name!r}")
+    return _TASKS[name](**options)
+
+
+register_task(TradeoffTask)
+register_task(ThrustTrackingTask)
+
+#: The registered task names, in registration order.
+TASKS: tuple[str, ...] = tuple(_TASKS)
