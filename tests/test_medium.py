@@ -10,6 +10,7 @@ import pytest
 import piezotail_env as pt
 from piezotail_env.fluid.uvlm import UVLMSolver
 from piezotail_env.fluid.uvlm.kernels import induced_velocity
+from piezotail_env.fluid.uvlm.wake_models import CoarsenedWakeInfluence, ExactWakeInfluence
 from piezotail_env.solvers.medium import (
     DEFAULT_FAR_WAKE_COARSENING,
     MEDIUM_JACOBIAN_INTERVAL,
@@ -36,13 +37,17 @@ def _wavy_wake_solver(coarsening=0.0, k=6.0, steps=None):
     return s
 
 
+def _influence(s, coarsening):
+    row, offset = s.speed * s.dt, s.stations.x_vert[s.nx] - s.stations.x_col[s.nx - 1]
+    return CoarsenedWakeInfluence(coarsening, row, offset) if coarsening > 0 else ExactWakeInfluence()
+
+
 def _far_velocity(s, coarsening):
     """Far-wake velocity at the collocation points of the undeformed lattice, with the given
     coarsening applied to the solver's stored wake."""
-    wk = s.wake
-    wk.coarsening, wk._groups = coarsening, {}
+    influence = _influence(s, coarsening)
     geom = s.prepare(0.1)
-    _, far = wk.segments(geom.verts[s.nx])
+    _, far = influence.segments(s.wake, geom.verts[s.nx])
     out = np.zeros((s.n_panels, 3))
     induced_velocity(geom.colloc, np.ascontiguousarray(far), s.core_radius_squared, out)
     return out
@@ -50,8 +55,7 @@ def _far_velocity(s, coarsening):
 
 def test_coarsening_groups_are_geometric_and_start_with_the_newest_ring():
     s = _wavy_wake_solver(0.1, steps=60)
-    s.wake.count = s.wake_capacity
-    st = s.wake.groups()
+    st = s.wake_influence.groups(s.wake_capacity)
     assert st[0] == 0 and st[1] == 1 and st[-1] == s.wake_capacity
     sizes = np.diff(st)
     row, offset = s.speed * s.dt, s.stations.x_vert[s.nx] - s.stations.x_col[s.nx - 1]
@@ -76,12 +80,11 @@ def test_coarsening_error_falls_as_its_square_and_keeps_the_total_circulation():
     assert err[0.1] < 0.04  # of the far wake's own velocity; ~1 % on the loads (docs/medium.md)
     assert 2.5 < err[0.2] / err[0.1] < 8.0 and 2.5 < err[0.1] / err[0.05] < 8.0  # ~ coarsening^2
     # the amalgamation keeps each group's doublet integral: the summed ring circulation
-    wk = s.wake
-    wk.coarsening, wk._groups = 0.2, {}
-    st = wk.groups()
-    wk.segments(s.prepare(0.0).verts[s.nx])
-    gbar = wk._gbar[: len(st) - 1]
-    assert (gbar * np.diff(st)[:, None]).sum() == pytest.approx(wk.ordered_gamma().sum(), rel=1e-12)
+    influence = _influence(s, 0.2)
+    st = influence.groups(s.wake.count)
+    influence.segments(s.wake, s.prepare(0.0).verts[s.nx])
+    gbar = influence._gbar[: len(st) - 1]
+    assert (gbar * np.diff(st)[:, None]).sum() == pytest.approx(s.wake.ordered_gamma().sum(), rel=1e-12)
 
 
 def test_coarsening_is_validated():

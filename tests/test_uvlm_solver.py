@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from piezotail_env.config import TailConfig
-from piezotail_env.fluid.uvlm import UVLMSolver, default_time_step
+from piezotail_env.fluid.uvlm import UVLMSolver
 from piezotail_env.fluid.uvlm.cases import plate
+from piezotail_env.simulate import default_time_step
 
 
 def _pitch(s: UVLMSolver, n: int, amp=None, omega=20.0, q_amp=None):
@@ -23,13 +24,6 @@ def _pitch(s: UVLMSolver, n: int, amp=None, omega=20.0, q_amp=None):
             q, qd = q_amp * math.sin(omega * t), q_amp * omega * math.cos(omega * t)
         res = s.step(amp * math.sin(omega * t), amp * omega * math.cos(omega * t), q, qd)
     return res
-
-
-def test_default_time_step_rule():
-    cfg = TailConfig()
-    assert default_time_step(cfg) == pytest.approx(cfg.chord_m / (cfg.freestream_speed_m_s * 33))
-    assert default_time_step(cfg, 0.5) == cfg.paper_time_step_s  # slow: paper rule wins
-    assert default_time_step(cfg, 13.0) == pytest.approx(1.0 / (13.0 * 64))
 
 
 def test_bad_arguments_fail_fast():
@@ -207,15 +201,14 @@ def test_span_mirror_maps_each_body_point_to_its_image(ny):
 
 @pytest.mark.parametrize(
     "ny,opts",
-    [(5, {}), (6, {}), (6, {"wake": "free"}), (5, {"far_wake_coarsening": 0.1}),
-     (6, {"near_wake_lumping": True})],
+    [(5, {}), (6, {}), (6, {"wake": "free"}), (5, {"far_wake_coarsening": 0.1})],
 )  # fmt: skip
 def test_span_symmetry_changes_nothing_but_round_off(ny, opts):
     """Half the body points evaluated and mirrored = every point evaluated, over 40 steps of a
     pitching, bending tail (the wake, bound circulation and loads stay symmetric), with the
-    prescribed, free, coarsened (medium) and lumped near wakes."""
+    prescribed, free and coarsened (medium) wakes."""
     cfg = TailConfig(n_spanwise=ny)
-    dt = default_time_step(cfg, 2.0 if opts.get("near_wake_lumping") else 6.0)
+    dt = default_time_step(cfg, 6.0)
     runs = []
     for sym in (True, False):
         s = UVLMSolver(cfg, dt, span_symmetry=sym, **opts)
@@ -295,23 +288,3 @@ def test_reuse_wake_velocity_option():
     assert ra2.lateral_force_n - ra1.lateral_force_n == pytest.approx(
         rb2.lateral_force_n - ra1.lateral_force_n, rel=0.1
     )
-
-
-def test_near_wake_lumping_option_contract():
-    cfg = TailConfig()
-    dx = cfg.chord_m / cfg.n_chordwise
-    with pytest.raises(ValueError, match="near_wake_lumping"):
-        UVLMSolver(cfg, 2 * dx / cfg.freestream_speed_m_s, near_wake_lumping=True)
-    for wake in ("prescribed", "free"):
-        s = UVLMSolver(cfg, wake=wake, near_wake_lumping=True, core_radius=0.01)
-        assert s.stations.x_vert[-1] == pytest.approx(cfg.chord_m + 0.25 * dx)
-        qa = 1e-3 * np.ones(16)
-        r = _pitch(s, 40, q_amp=qa)
-        t = (s.n_steps + 1) * s.dt
-        q, qd = qa * math.sin(20 * t), qa * 20 * math.cos(20 * t)
-        r = s.solve(0.05, 0.3, q, qd)
-        assert r.fluid_power_w == pytest.approx(r.input_power_w - qd @ r.generalized_force, rel=1e-10)
-        # the stored wake is still shed from c + U dt / 2 (physical), one row per step
-        assert s.wake_rows == 40
-        x0 = s.wake_vertices()[0, 0, 0]
-        assert x0 == pytest.approx((cfg.chord_m + 0.5 * 0.33 * s.dt) * math.cos(0.05), rel=1e-3)

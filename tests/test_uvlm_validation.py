@@ -197,13 +197,11 @@ def _strip_lift(k, **kw):
     return 2 * np.mean(lift * np.exp(-1j * om * times)) / (-1j * amp) / qs
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("k", [1.0, 2.0])
-def test_near_wake_lumping_recovers_theodorsen(k):
-    """With the near wake lumped onto the bound lattice's continuation the paper's 8-panel chord
-    gives Theodorsen's sectional lift to ~1 % (the default scheme: +8-9 %, docs/validation.md)."""
+def test_paper_lattice_sectional_lift_against_theodorsen(k):
+    """The paper's 8-panel chord (U dt < dx at these k) overstates Theodorsen's sectional pitch
+    lift by 8-9 %, the lattice's measured inconsistency at low k (docs/validation.md)."""
     theory = complex(_theodorsen_pitch_lift(k))
-    got = _strip_lift(k, wake_length_chords=12.0 / k, near_wake_lumping=True)
-    assert abs(got) == pytest.approx(abs(theory), rel=0.02)
-    assert abs(np.angle(got / theory)) < math.radians(1.5)
     plain = _strip_lift(k, wake_length_chords=12.0 / k)
-    assert abs(plain) > 1.06 * abs(theory)
+    assert 1.06 * abs(theory) < abs(plain) < 1.12 * abs(theory)

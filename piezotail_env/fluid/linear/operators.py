@@ -86,8 +86,8 @@ class FastOperators:
         wake_lumping: float = DEFAULT_WAKE_LUMPING,
     ) -> None:  # fmt: skip
         opts = dict(uvlm_options or {})
-        for key, ok in (("unsteady_term", "midpoint"), ("te_leg_force", False), ("near_wake_lumping", False),
-                        ("circulation_rate", "bdf2")):  # fmt: skip
+        for key, ok in (("unsteady_term", "midpoint"), ("te_leg_force", False), ("circulation_rate", "bdf2"),
+                        ("wake", "prescribed"), ("far_wake_coarsening", 0.0)):  # fmt: skip
             if opts.get(key, ok) != ok:
                 raise ValueError(f"the fast model supports only {key}={ok!r}")
         uv = UVLMSolver(cfg, dt, **opts)

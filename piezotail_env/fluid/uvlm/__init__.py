@@ -2,7 +2,7 @@
 
 Public API::
 
-    from piezotail_env.fluid.uvlm import UVLMSolver, default_time_step
+    from piezotail_env.fluid.uvlm import UVLMSolver
     s = UVLMSolver(cfg, dt, wake="prescribed", wake_length_chords=6.0, core_radius=1e-3)
     s.reset()
     res = s.solve(theta, theta_dot, q, q_dot)   # loads at the new level, no state change
@@ -17,17 +17,13 @@ from piezotail_env.fluid.uvlm.solver import (
     DEFAULT_CORE_RADIUS_CHORDS,
     DEFAULT_SHED_OFFSET,
     DEFAULT_WAKE_LENGTH_CHORDS,
-    MIN_STEPS_PER_PERIOD,
     UVLMSolver,
-    default_time_step,
 )
 
 __all__ = [
     "UVLMSolver",
     "UVLMResult",
-    "default_time_step",
     "DEFAULT_CORE_RADIUS_CHORDS",
     "DEFAULT_SHED_OFFSET",
     "DEFAULT_WAKE_LENGTH_CHORDS",
-    "MIN_STEPS_PER_PERIOD",
 ]

@@ -37,14 +37,19 @@ from piezotail_env.fluid.uvlm.lattice import (
 )
 from piezotail_env.fluid.uvlm.loads import UVLMResult, compute_loads, segment_body_velocity
 from piezotail_env.fluid.uvlm.wake import WakeBuffer
+from piezotail_env.fluid.uvlm.wake_models import (
+    CoarsenedWakeInfluence,
+    ExactWakeInfluence,
+    WakeConvection,
+    WakeInfluence,
+    make_convection,
+)
 
 __all__ = [
     "UVLMSolver",
-    "default_time_step",
     "DEFAULT_WAKE_LENGTH_CHORDS",
     "DEFAULT_CORE_RADIUS_CHORDS",
     "DEFAULT_SHED_OFFSET",
-    "MIN_STEPS_PER_PERIOD",
     "DEFAULT_TIP_INSET",
 ]
 
@@ -57,19 +62,6 @@ DEFAULT_CORE_RADIUS_CHORDS = 1e-3
 DEFAULT_SHED_OFFSET = 0.5
 #: Spanwise inset of the lattice from the tips, in panel spans (Hough's quarter-panel rule).
 DEFAULT_TIP_INSET = 0.25
-#: Minimum number of time steps per pitch period used by :func:`default_time_step`.
-MIN_STEPS_PER_PERIOD = 64
-
-
-def default_time_step(
-    cfg: TailConfig, frequency_hz: float | None = None, min_steps_per_period: int = MIN_STEPS_PER_PERIOD
-) -> float:
-    """Time step (s): the paper's U dt / c = 1 / (4 Nx + 1), refined to at least
-    ``min_steps_per_period`` steps per pitch period at ``frequency_hz`` (if given and > 0)."""
-    dt = cfg.paper_time_step_s
-    if frequency_hz is not None and frequency_hz > 0.0:
-        dt = min(dt, 1.0 / (frequency_hz * min_steps_per_period))
-    return dt
 
 
 class UVLMSolver:
@@ -77,8 +69,9 @@ class UVLMSolver:
 
     :param cfg: the tail; uses chord, span, U_inf, rho, n_chordwise, n_spanwise, n_elements, rigid.
     :param dt: time step (s); ``None`` = ``cfg.paper_time_step_s``.
-    :param wake: ``"prescribed"`` (convected with the free stream; default) or ``"free"``
-        (convected with the local velocity, forward Euler; all-pairs cost per step).
+    :param wake: how the wake moves: ``"prescribed"`` (with the free stream; default), ``"free"``
+        (with the local velocity, forward Euler; all-pairs cost per step) or a
+        :class:`~piezotail_env.fluid.uvlm.wake_models.WakeConvection`.
     :param wake_length_chords: wake kept behind the trailing edge, in chords; the ring buffer holds
         ``ceil(L c / (U dt))`` rows, so memory and cost per step are constant.
     :param core_radius: algebraic vortex-core radius as a fraction of the chord (0 = singular).
@@ -99,19 +92,11 @@ class UVLMSolver:
         circulation Gamma_TE - Gamma_wake1, the vorticity shed during the last step). Default False:
         that vorticity lies in the force-free wake, and including it makes mean thrust converge
         only to first order in dt (second order without it; docs/validation.md).
-    :param near_wake_lumping: evaluate the wake's influence on the lattice with the first
-        ``near_wake_panels`` chordwise panel lengths dx of the wake lumped onto the bound lattice's
-        continuation (vortex lines at (j + 1/4) dx behind the trailing edge, doublet from the
-        circulation history at lag (j + 1) dx / U), and put the last bound ring's trailing leg at
-        c + dx/4. The stored (physical) wake is shed from c + shed_offset U dt as before. This makes
-        the lattice consistent when U dt < dx (docs/validation.md); needs dx >= U dt.
-        Experimental (not the default yet).
-    :param near_wake_panels: number of dx-long wake intervals lumped (>= 1).
     :param far_wake_coarsening: evaluate the far wake's induced velocity on the body with its rings
         amalgamated into geometric groups, each at most this fraction of its distance from the last
-        collocation point long (:class:`~piezotail_env.fluid.uvlm.wake.WakeBuffer`; the stored wake is
-        unchanged). 0 (default) = exact; prescribed wake only. Error ~ coarsening^2
-        (docs/medium.md).
+        collocation point long (:class:`~piezotail_env.fluid.uvlm.wake_models.CoarsenedWakeInfluence`;
+        the stored wake is unchanged). 0 (default) = exact; prescribed wake only. Error ~
+        coarsening^2 (docs/medium.md).
     :param span_symmetry: evaluate the induced velocities on the body (wake and bound lattice, at
         the collocation points and the legs' midpoints) at the points with y <= 0 only and mirror
         them (:class:`~piezotail_env.fluid.uvlm.lattice.SpanMirror`): exact, because the model's vortex
@@ -124,7 +109,7 @@ class UVLMSolver:
         cfg: TailConfig,
         dt: float | None = None,
         *,
-        wake: str = "prescribed",
+        wake: str | WakeConvection = "prescribed",
         wake_length_chords: float = DEFAULT_WAKE_LENGTH_CHORDS,
         core_radius: float = DEFAULT_CORE_RADIUS_CHORDS,
         shed_offset: float = DEFAULT_SHED_OFFSET,
@@ -133,13 +118,10 @@ class UVLMSolver:
         tip_inset: float = DEFAULT_TIP_INSET,
         unsteady_term: str = "midpoint",
         te_leg_force: bool = False,
-        near_wake_lumping: bool = False,
-        near_wake_panels: int = 3,
         far_wake_coarsening: float = 0.0,
         span_symmetry: bool = True,
     ) -> None:
-        if wake not in ("prescribed", "free"):
-            raise ValueError(f"wake must be 'prescribed' or 'free', got {wake!r}")
+        self.wake_convection = make_convection(wake)
         if circulation_rate not in ("bdf2", "euler"):
             raise ValueError(f"circulation_rate must be 'bdf2' or 'euler', got {circulation_rate!r}")
         dt = cfg.paper_time_step_s if dt is None else float(dt)
@@ -157,12 +139,12 @@ class UVLMSolver:
             raise ValueError(f"shed_offset (in U dt) must be in [0, 20], got {shed_offset!r}")
         if not (0.0 <= far_wake_coarsening <= 1.0):
             raise ValueError(f"far_wake_coarsening must be in [0, 1], got {far_wake_coarsening!r}")
-        if far_wake_coarsening > 0.0 and (wake != "prescribed" or near_wake_lumping):
-            raise ValueError("far_wake_coarsening needs wake='prescribed' and near_wake_lumping=False")
+        if far_wake_coarsening > 0.0 and self.wake_convection.name != "prescribed":
+            raise ValueError("far_wake_coarsening needs wake='prescribed' (a free wake moves as a whole)")
         self.far_wake_coarsening = float(far_wake_coarsening)
         self.cfg = cfg
         self.dt = dt
-        self.wake_model = wake
+        self.wake_model = self.wake_convection.name
         self.wake_length_chords = float(wake_length_chords)
         self.core_radius = float(core_radius)
         self.shed_offset = float(shed_offset)
@@ -174,32 +156,22 @@ class UVLMSolver:
         self.tip_inset = float(tip_inset)
         self.unsteady_term = unsteady_term
         self.te_leg_force = bool(te_leg_force)
-        self.near_wake_lumping = bool(near_wake_lumping)
-        self.near_wake_panels = int(near_wake_panels)
         dx = cfg.chord_m / cfg.n_chordwise
         self._dx = dx
-        self._shed_dist = self.shed_offset * self.speed * dt  # physical shed line behind the TE
-        if self.near_wake_lumping:
-            if self.speed * dt > dx * (1 + 1e-12):
-                raise ValueError(
-                    f"near_wake_lumping needs U dt <= dx (= {dx:g} m), got U dt = {self.speed * dt:g} m;"
-                    " use a smaller dt or near_wake_lumping=False"
-                )
-            if self.near_wake_panels < 1:
-                raise ValueError(f"near_wake_panels must be >= 1, got {near_wake_panels!r}")
-            te_offset = 0.25 * dx
-        else:
-            te_offset = self._shed_dist
+        self._shed_dist = self.shed_offset * self.speed * dt  # shed line behind the TE
+        te_offset = self._shed_dist
         self.stations = build_stations(cfg, te_offset, self.tip_inset, unsteady_term == "midpoint")
-        from piezotail_env.fluid.uvlm.lattice import _extrapolated_matrices
-
-        self._n_shed, _ = _extrapolated_matrices(np.array([cfg.chord_m + self._shed_dist]), cfg)
         self.nx, self.ny = cfg.n_chordwise, cfg.n_spanwise
         self.n_panels = self.nx * self.ny
         self.n_dof = self.stations.n_dof
         cap = max(1, math.ceil(self.wake_length_chords * cfg.chord_m / (self.speed * dt) - 1e-9))
         offset = float(self.stations.x_vert[self.nx] - self.stations.x_col[self.nx - 1])
-        self.wake = WakeBuffer(cap, self.ny, self.far_wake_coarsening, self.speed * dt, offset)
+        self.wake = WakeBuffer(cap, self.ny)
+        self.wake_influence: WakeInfluence = (
+            CoarsenedWakeInfluence(self.far_wake_coarsening, self.speed * dt, offset)
+            if self.far_wake_coarsening > 0.0
+            else ExactWakeInfluence()
+        )
         self._n_seg_b = lattice_segment_count(self.nx, self.ny)
         self._aic = np.zeros((self.n_panels, self.n_panels))
         self.span_symmetry = bool(span_symmetry)
@@ -259,68 +231,9 @@ class UVLMSolver:
         return self._aic.copy()
 
     def shed_line(self, geom: Geometry) -> np.ndarray:
-        """The body line (Ny+1, 3) from which the stored wake is shed: the trailing leg of the last
-        bound row, or with ``near_wake_lumping`` the rigid-extension line at c + shed_offset U dt."""
-        if not self.near_wake_lumping:
-            return geom.verts[self.nx]
-        st = self.stations
-        w = float(self._n_shed[0] @ self._geom_q) if self.n_dof else 0.0
-        x = self.cfg.chord_m + self._shed_dist
-        out = np.empty((self.ny + 1, 3))
-        out[:, 0] = geom.rot[0, 0] * x + geom.rot[0, 2] * w
-        out[:, 1] = st.y_vert
-        out[:, 2] = geom.rot[2, 0] * x + geom.rot[2, 2] * w
-        return out
-
-    def _lumped_wake_lattices(self, geom: Geometry):
-        """(near, far) segment lists of the wake as the lattice sees it with near-wake lumping."""
-        wk = self.wake
-        h = self.speed * self.dt
-        dx = self._dx
-        count = wk.count
-        slots = wk.slots()
-        fine = np.concatenate([self.shed_line(geom)[None], wk.lines[slots]], axis=0)
-        g = wk.gamma[slots]  # g[m-1] = ring m, doublet at age-distance m h
-        # coarse lines j = 0..nl at (j + 1/4) dx behind the TE; fine line m at shed_dist + m h
-        nl = 0
-        xi = []
-        for j in range(1, self.near_wake_panels + 1):
-            x_j = ((j + 0.25) * dx - self._shed_dist) / h
-            if x_j > count:
-                break
-            xi.append(x_j)
-            nl = j
-        lines = [geom.verts[self.nx]]
-        mus = []
-        for j in range(1, nl + 1):
-            x_j = xi[j - 1]
-            m0 = min(int(np.floor(x_j)), count - 1)
-            f = x_j - m0
-            lines.append((1 - f) * fine[m0] + f * fine[m0 + 1])
-            s_m = (j * dx) / h  # doublet of coarse ring j-1 at age-distance j dx
-            m1 = min(max(int(np.floor(s_m)), 1), count)
-            m2 = min(m1 + 1, count)
-            fm = min(max(s_m - m1, 0.0), 1.0)
-            mus.append((1 - fm) * g[m1 - 1] + fm * g[m2 - 1])
-        empty = np.zeros((7, 0))
-        if nl == 0:
-            return empty, empty
-        near_v = np.ascontiguousarray(np.array(lines))
-        near_g = np.ascontiguousarray(np.array(mus))
-        near = np.empty((7, lattice_segment_count(nl, self.ny)))
-        lattice_segments(near_v, near_g, near)
-        self._near_mu0 = near_g[0]
-        m_start = int(np.ceil(xi[-1] - 1e-12))
-        if m_start > count:
-            return near, empty
-        far_v = np.concatenate([lines[-1][None], fine[m_start : count + 1]], axis=0)
-        far_g = g[m_start - 1 : count]
-        rows = far_g.shape[0]
-        if rows == 0:
-            return near, empty
-        far = np.empty((7, lattice_segment_count(rows, self.ny)))
-        lattice_segments(np.ascontiguousarray(far_v), np.ascontiguousarray(far_g), far)
-        return near, far
+        """The body line (Ny+1, 3) from which the wake is shed: the trailing leg of the last bound
+        row (at ``shed_offset`` U dt behind the trailing edge)."""
+        return geom.verts[self.nx]
 
     def wake_velocity(self, geom: Geometry) -> tuple[np.ndarray, np.ndarray]:
         """Wake-induced velocity at the collocation points (K, 3) and at the bound legs' midpoints
@@ -334,10 +247,7 @@ class UVLMSolver:
         if self._refresh_far:  # requested by refresh_wake_velocity(): evaluate at this geometry
             self._wake_key = None
             self._refresh_far = False
-        if self.near_wake_lumping:
-            near, far = self._lumped_wake_lattices(geom)
-        else:
-            near, far = self.wake.segments(geom.verts[self.nx])
+        near, far = self.wake_influence.segments(self.wake, self.shed_line(geom))
         mids = self._bound_midpoints(geom)
         if far_key != self._wake_key:
             v_col = np.zeros((self.n_panels, 3))
@@ -450,10 +360,7 @@ class UVLMSolver:
         te0 = self.nx * self.ny
         seg_net = seg.copy()
         if self.te_leg_force:
-            if self.near_wake_lumping:
-                seg_net[6, te0 : te0 + self.ny] += getattr(self, "_near_mu0", 0.0)
-            else:
-                seg_net[6, te0 : te0 + self.ny] += self.wake.first_row_gamma()
+            seg_net[6, te0 : te0 + self.ny] += self.wake.first_row_gamma()
         else:
             seg_net[6, te0 : te0 + self.ny] = 0.0
         v_ld = load_point_velocity(self.stations, geom, theta_dot, q_dot)
@@ -473,24 +380,7 @@ class UVLMSolver:
         te_line = self.shed_line(geom).copy()
         dt = self.dt
         wk = self.wake
-        slots = wk.slots()
-        if self.wake_model == "prescribed":
-            if wk.count:
-                wk.lines[slots, :, 0] += self.speed * dt
-            new_line = te_line
-            new_line[:, 0] += self.speed * dt
-        else:
-            pts = np.ascontiguousarray(np.concatenate([te_line, wk.lines[slots].reshape(-1, 3)], axis=0))
-            vel = np.zeros_like(pts)
-            vel[:, 0] = self.speed
-            induced_velocity(pts, seg_b, self._core2, vel)
-            for seg_w in wk.segments(te_line):
-                if seg_w.shape[1]:
-                    induced_velocity(pts, seg_w, self._core2, vel)
-            npl = self.ny + 1
-            if wk.count:
-                wk.lines[slots] += dt * vel[npl:].reshape(wk.count, npl, 3)
-            new_line = te_line + dt * vel[:npl]
+        new_line = self.wake_convection.convect(wk, te_line, seg_b, self.speed, dt, self._core2)
         g = gamma.reshape(self.nx, self.ny)
         wk.shed(new_line, g[self.nx - 1])
         self._g_hist[1] = self._g_hist[0]

@@ -6,10 +6,8 @@ of ``capacity`` lines. Ring m lies between lines m-1 and m; its circulation is s
 Shedding a row advances ``head`` by one slot and overwrites the oldest line when the buffer is full,
 which truncates the wake at ``capacity`` rows (``wake_length_chords * c / (U dt)``).
 
-Far-wake coarsening (optional, ``coarsening > 0``): for the induced velocity on the body the rings
-are amalgamated into geometric groups (:func:`wake_groups`), each one ring with the group's mean
-circulation between the group's first and last line. The stored wake is untouched, so the
-coarsening is a property of the evaluation only (docs/medium.md, convergence study).
+How the body sees the stored wake (exactly, or with the far wake coarsened into the groups of
+:func:`wake_groups`) and how the wake moves are strategies of :mod:`.wake_models`.
 """
 
 from __future__ import annotations
@@ -18,13 +16,7 @@ import math
 
 import numpy as np
 
-from piezotail_env.fluid.uvlm.kernels import (
-    coarse_wake_segment_count,
-    coarse_wake_segments,
-    lattice_segment_count,
-    near_wake_segments,
-    wake_segments,
-)
+from piezotail_env.fluid.uvlm.kernels import lattice_segment_count, wake_segments
 
 __all__ = ["WakeBuffer", "wake_groups"]
 
@@ -52,24 +44,11 @@ class WakeBuffer:
 
     :param capacity: maximum number of wake rings kept (>= 1).
     :param ny: rings per wake row (the bound lattice's N_y).
-    :param coarsening: far-wake coarsening for :meth:`segments` (0 = exact; in [0, 1]): a group of
-        rings is at most this fraction of its distance from the body (:func:`wake_groups`).
-    :param row_m: length of a wake row, U dt (m); :param offset_m: distance from the last
-        collocation point to wake line 0 (m). Both only matter with ``coarsening > 0``.
     """
 
-    def __init__(
-        self, capacity: int, ny: int, coarsening: float = 0.0, row_m: float = 1.0, offset_m: float = 0.0
-    ) -> None:
+    def __init__(self, capacity: int, ny: int) -> None:
         if capacity < 1:
             raise ValueError(f"wake capacity must be >= 1 row, got {capacity}")
-        if not (0.0 <= coarsening <= 1.0):
-            raise ValueError(f"far_wake_coarsening must be in [0, 1], got {coarsening!r}")
-        self.coarsening = float(coarsening)
-        self._row_m = float(row_m)
-        self._offset_m = float(offset_m)
-        self._groups: dict[int, np.ndarray] = {}
-        self._gbar = np.zeros((capacity, ny))
         self.capacity = int(capacity)
         self.ny = int(ny)
         self.lines = np.zeros((self.capacity, ny + 1, 3), dtype=np.float64)
@@ -108,8 +87,6 @@ class WakeBuffer:
         (overwritten by the next call); both empty when the wake is empty."""
         if self.count == 0:
             return self._near[:, :0], self._buf[:0].reshape(7, 0)
-        if self.coarsening > 0.0 and self.count > 1:
-            return self._coarse_segments(te_line)
         n_far = lattice_segment_count(self.count, self.ny) - (2 * self.ny + 1)
         far = self._buf[: 7 * n_far].reshape(7, n_far)
         wake_segments(
@@ -118,25 +95,14 @@ class WakeBuffer:
         )  # fmt: skip
         return self._near, far
 
-    def groups(self) -> np.ndarray:
-        """Group boundaries in rings (G + 1,) of the coarsened far wake at the current count; group
-        0 is always ring 1 alone (its near segments move with the body)."""
-        st = self._groups.get(self.count)
-        if st is None:
-            st = wake_groups(self.count, self._row_m, self._offset_m, self.coarsening)
-            if st[1] != 1:
-                st = np.insert(st, 1, 1)
-            self._groups[self.count] = st
-        return st
+    @property
+    def near_buffer(self) -> np.ndarray:
+        """Work array (7, 2 ny + 1) for the segments touching wake line 0."""
+        return self._near
 
-    def _coarse_segments(self, te_line: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        near = self._near
-        near_wake_segments(np.ascontiguousarray(te_line), self.lines, self.gamma, self.head, self.count, near)
-        st = self.groups()
-        n_far = coarse_wake_segment_count(len(st) - 1, self.ny)
-        far = self._buf[: 7 * n_far].reshape(7, n_far)
-        coarse_wake_segments(self.lines, self.gamma, self.head, st, self._gbar, far)
-        return near, far
+    def far_buffer(self, n_segments: int) -> np.ndarray:
+        """A C-contiguous work view (7, n_segments) for far-wake segments (at most the full wake's)."""
+        return self._buf[: 7 * n_segments].reshape(7, n_segments)
 
     def ordered_lines(self, te_line: np.ndarray) -> np.ndarray:
         """Wake vertices (count+1, ny+1, 3), line 0 = te_line, newest first (a copy)."""

@@ -1,0 +1,173 @@
+"""Wake models of the UVLM as strategies: how the stored wake moves (:class:`WakeConvection`) and
+how the body sees it (:class:`WakeInfluence`). :class:`~piezotail_env.fluid.uvlm.solver.UVLMSolver`
+holds one of each and never branches on a wake flag.
+
+* :class:`PrescribedWake`: every wake line moves with the free stream, U dt per step;
+* :class:`FreeWake`: every wake line moves with the local velocity (free stream + bound lattice +
+  wake, forward Euler; all-pairs cost per step);
+* :class:`ExactWakeInfluence`: every stored ring acts on the body;
+* :class:`CoarsenedWakeInfluence`: for the induced velocity on the body the rings are amalgamated
+  into geometric groups (:func:`~piezotail_env.fluid.uvlm.wake.wake_groups`), each one ring with the
+  group's mean circulation between its first and last line; the stored wake is unchanged (error ~
+  coarsening^2, docs/medium.md).
+
+Adding a wake model is one class here and one entry of :data:`WAKE_CONVECTIONS`
+(docs/architecture.md).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import ClassVar
+
+import numpy as np
+
+from piezotail_env.fluid.uvlm.kernels import (
+    coarse_wake_segment_count,
+    coarse_wake_segments,
+    induced_velocity,
+    near_wake_segments,
+)
+from piezotail_env.fluid.uvlm.wake import WakeBuffer, wake_groups
+
+__all__ = [
+    "WAKE_CONVECTIONS",
+    "CoarsenedWakeInfluence",
+    "ExactWakeInfluence",
+    "FreeWake",
+    "PrescribedWake",
+    "WakeConvection",
+    "WakeInfluence",
+    "make_convection",
+]
+
+
+class WakeConvection(ABC):
+    """How the stored wake lines move during one step."""
+
+    name: ClassVar[str] = ""
+
+    @abstractmethod
+    def convect(
+        self,
+        wake: WakeBuffer,
+        te_line: np.ndarray,
+        bound_segments: np.ndarray,
+        speed: float,
+        dt: float,
+        core2: float,
+    ) -> np.ndarray:
+        """Move the stored lines of ``wake`` in place over dt (s) and return where the body's
+        shed line ``te_line`` (Ny+1, 3) goes (the new newest line; a new array).
+
+        :param bound_segments: (7, S_b) the bound lattice at the step's converged geometry.
+        :param speed: U_inf (m/s). :param core2: squared vortex-core radius (m^2).
+        """
+
+
+class PrescribedWake(WakeConvection):
+    """Convection with the free stream: x += U dt for every line (cheap, the default)."""
+
+    name = "prescribed"
+
+    def convect(self, wake, te_line, bound_segments, speed, dt, core2):
+        slots = wake.slots()
+        if wake.count:
+            wake.lines[slots, :, 0] += speed * dt
+        new_line = te_line.copy()
+        new_line[:, 0] += speed * dt
+        return new_line
+
+
+class FreeWake(WakeConvection):
+    """Convection with the local velocity (forward Euler): free stream + bound + wake at every
+    wake vertex and the shed line (all pairs)."""
+
+    name = "free"
+
+    def convect(self, wake, te_line, bound_segments, speed, dt, core2):
+        slots = wake.slots()
+        pts = np.ascontiguousarray(np.concatenate([te_line, wake.lines[slots].reshape(-1, 3)], axis=0))
+        vel = np.zeros_like(pts)
+        vel[:, 0] = speed
+        induced_velocity(pts, bound_segments, core2, vel)
+        for seg_w in wake.segments(te_line):
+            if seg_w.shape[1]:
+                induced_velocity(pts, seg_w, core2, vel)
+        npl = wake.ny + 1
+        if wake.count:
+            wake.lines[slots] += dt * vel[npl:].reshape(wake.count, npl, 3)
+        return te_line + dt * vel[:npl]
+
+
+#: Wake convection models by name (``UVLMSolver(wake=...)``).
+WAKE_CONVECTIONS: dict[str, type[WakeConvection]] = {"prescribed": PrescribedWake, "free": FreeWake}
+
+
+def make_convection(wake: str | WakeConvection) -> WakeConvection:
+    """A :class:`WakeConvection` from its name (or the object itself)."""
+    if isinstance(wake, WakeConvection):
+        return wake
+    if wake not in WAKE_CONVECTIONS:
+        raise ValueError(f"wake must be one of {tuple(WAKE_CONVECTIONS)}, got {wake!r}")
+    return WAKE_CONVECTIONS[wake]()
+
+
+class WakeInfluence(ABC):
+    """Which segments of the stored wake act on the body."""
+
+    @abstractmethod
+    def segments(self, wake: WakeBuffer, te_line: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(near (7, S_near), far (7, S_far)): the segments touching wake line 0 = ``te_line``
+        (they move with the body) and the rest, as the body sees them. Views into work arrays,
+        overwritten by the next call; both empty for an empty wake."""
+
+
+class ExactWakeInfluence(WakeInfluence):
+    """Every stored ring acts on the body."""
+
+    def segments(self, wake, te_line):
+        return wake.segments(te_line)
+
+
+class CoarsenedWakeInfluence(WakeInfluence):
+    """The far wake amalgamated into geometric groups for its influence on the body.
+
+    :param coarsening: a group is at most this fraction of its distance from the last collocation
+        point long, in (0, 1] (0 would be :class:`ExactWakeInfluence`).
+    :param row_m: length of a wake row, U dt (m). :param offset_m: distance from the last
+        collocation point to wake line 0 (m).
+    """
+
+    def __init__(self, coarsening: float, row_m: float, offset_m: float) -> None:
+        if not (0.0 < coarsening <= 1.0):
+            raise ValueError(f"far_wake_coarsening must be in (0, 1], got {coarsening!r}")
+        self.coarsening = float(coarsening)
+        self._row_m = float(row_m)
+        self._offset_m = float(offset_m)
+        self._groups: dict[int, np.ndarray] = {}
+        self._gbar: np.ndarray | None = None
+
+    def groups(self, count: int) -> np.ndarray:
+        """Group boundaries in rings (G + 1,) at ``count`` stored rings; group 0 is always ring 1
+        alone (its near segments move with the body)."""
+        st = self._groups.get(count)
+        if st is None:
+            st = wake_groups(count, self._row_m, self._offset_m, self.coarsening)
+            if st[1] != 1:
+                st = np.insert(st, 1, 1)
+            self._groups[count] = st
+        return st
+
+    def segments(self, wake, te_line):
+        if wake.count <= 1:
+            return wake.segments(te_line)
+        if self._gbar is None or self._gbar.shape != (wake.capacity, wake.ny):
+            self._gbar = np.zeros((wake.capacity, wake.ny))
+        near = wake.near_buffer
+        near_wake_segments(np.ascontiguousarray(te_line), wake.lines, wake.gamma, wake.head, wake.count, near)
+        st = self.groups(wake.count)
+        n_far = coarse_wake_segment_count(len(st) - 1, wake.ny)
+        far = wake.far_buffer(n_far)
+        coarse_wake_segments(wake.lines, wake.gamma, wake.head, st, self._gbar, far)
+        return near, far
