@@ -103,25 +103,31 @@ def test_gymnasium_async_vector_env():
         envs.close()
 
 
-@pytest.mark.parametrize("fidelity", ["fast", "medium", "reference"])
-def test_constant_command_reproduces_simulate(fidelity):
-    """The env adds no physics: a held command gives simulate()'s cycle means (same dt and tail)."""
-    env = make(spin_up_cycles=6.0, transition_cycles=0.0, fidelity=fidelity)
-    amp, f, r = 8.0, 6.5, 2e4
-    action = env.command_to_action(amp, f, r)
-    assert env.action_to_command(action) == pytest.approx((amp, f, r), rel=1e-6)
+@pytest.mark.parametrize("fidelity,rtol", [("fast", 1e-12), ("medium", 1e-12), ("reference", 1e-12)])
+def test_constant_command_reproduces_simulate(fidelity, rtol):
+    """The env adds no physics: a held command gives simulate()'s statistics to round-off, when
+    simulate() follows the env's root pitch (the spin-up ramp of its PitchController) at its dt."""
+    from piezotail_env.kinematics import PitchController
+
+    env = make(spin_up_cycles=6.0, transition_cycles=0.0, fidelity=fidelity, steps_per_cycle=30)
+    action = np.zeros(3, dtype=np.float32)  # 7 deg, 7.5 Hz, 1e5 Ohm exactly: 52 solver steps per cycle
     env.reset(seed=0, options={"initial_action": action})
     for _ in range(3):
         _, _, _, _, info = env.step(action)
-    cfg = env.config
+    amp, f, r = env.command
+    assert (amp, f, r) == (7.0, 7.5, 1e5)
+    pitch = PitchController(0.0, f)
+    pitch.command(0.0, math.radians(amp), f, transition_s=3.0 / f)  # the env's 6-cycle spin-up
     dt = 1.0 / (env.frequency_range_hz[1] * env.steps_per_cycle)
-    s = pt.simulate(
-        cfg, f, amp, r, cycles=10, fluid="uvlm", dt=dt, average_cycles=1, fidelity=fidelity
-    ).summary()
-    assert info["thrust_n"] == pytest.approx(s["thrust_n"], rel=2e-2)
-    assert info["harvested_power_w"] == pytest.approx(s["harvested_power_w"], rel=2e-2)
-    assert info["input_power_w"] == pytest.approx(s["input_power_w"], rel=2e-2)
-    assert info["te_slope_amplitude_rad"] == pytest.approx(s["te_slope_amplitude_rad"], rel=2e-2)
+    res = pt.simulate(env.config, f, amp, r, cycles=9, fluid="uvlm", dt=dt, average_cycles=1,
+                      fidelity=fidelity, motion=pitch)  # fmt: skip
+    s = res.summary()
+    for key in ("thrust_n", "harvested_power_w", "input_power_w", "fluid_power_w", "voltage_rms_v",
+                "te_slope_amplitude_rad", "tip_amplitude_ratio"):  # fmt: skip
+        assert info[key] == pytest.approx(s[key], rel=rtol), key
+    assert info["lateral_force_amplitude_n"] == pytest.approx(
+        s["lateral_force_coefficient_amplitude"] * env.thrust_reference_n, rel=rtol
+    )
 
 
 def test_out_of_range_actions_are_clipped():
