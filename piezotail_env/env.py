@@ -35,6 +35,17 @@ def _check_range(name: str, rng: Any, lo: float, hi: float) -> tuple[float, floa
     return a, b
 
 
+def _as_config(config: TailConfig | dict | None) -> TailConfig:
+    """The env's tail: the paper's by default, or a TailConfig (or a dict of its fields)."""
+    if config is None:
+        return TailConfig()
+    if isinstance(config, dict):
+        return TailConfig(**config)
+    if not isinstance(config, TailConfig):
+        raise ValueError(f"config must be a TailConfig or a dict of its fields, got {type(config).__name__}")
+    return config
+
+
 class PiezoTailEnv(gym.Env):
     """A swimming fish tail that harvests energy: choose pitch amplitude, frequency and load.
 
@@ -151,14 +162,7 @@ class PiezoTailEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, "
                              f"got {render_mode!r}")  # fmt: skip
-        if config is None:
-            config = TailConfig()
-        elif isinstance(config, dict):
-            config = TailConfig(**config)
-        elif not isinstance(config, TailConfig):
-            raise ValueError(
-                f"config must be a TailConfig or a dict of its fields, got {type(config).__name__}"
-            )
+        config = _as_config(config)
         for name, v, lo, hi in (("cycles_per_step", cycles_per_step, 0.25, 20.0),
                                 ("transition_cycles", transition_cycles, 0.0, 5.0),
                                 ("spin_up_cycles", spin_up_cycles, 0.0, 50.0)):  # fmt: skip

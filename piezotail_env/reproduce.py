@@ -56,7 +56,7 @@ def _write_csv(path: Path, header: list[str], rows: list[list]) -> None:
         w.writerows(rows)
 
 
-def reproduce(out: str | Path, quick: bool = False, workers: int | None = None, progress: bool = True,
+def reproduce(out: str | Path, quick: bool = False, workers: int | None = None, progress: bool = True,  # noqa: C901 - one block per figure, in the paper's order, read top to bottom
               fluid: str = "uvlm") -> dict:  # fmt: skip
     """Run the sweep and write every figure; returns the metadata written to reproduce.json."""
     import matplotlib

@@ -70,6 +70,12 @@ def _check_count(name: str, value: Any, lo: int, hi: int) -> int:
     return int(value)
 
 
+def _filled(history: np.ndarray | None) -> np.ndarray:
+    """A load history of a constructed :class:`SimulationResult` (``__post_init__`` fills None with zeros)."""
+    assert history is not None, "SimulationResult.__post_init__ fills the load histories"
+    return history
+
+
 @dataclass
 class SimulationResult:
     """Time histories of one run and their steady-cycle summary (SI units throughout).
@@ -178,19 +184,21 @@ class SimulationResult:
             "root_power_w": self.root_power,
         }
         if self.fluid != "none":
+            thrust, lateral_force = _filled(self.thrust), _filled(self.lateral_force)
+            input_power = _filled(self.input_power)
             out.update(
                 {
-                    "thrust_n": self.thrust,
-                    "lateral_force_n": self.lateral_force,
-                    "input_power_w": self.input_power,
-                    "fluid_power_w": self.fluid_power,
-                    "propulsive_power_w": self.propulsive_power,
-                    "thrust_coefficient": self.thrust / self.dynamic_force_scale,
-                    "lateral_force_coefficient": self.lateral_force / self.dynamic_force_scale,
-                    "power_coefficient": self.input_power
+                    "thrust_n": thrust,
+                    "lateral_force_n": lateral_force,
+                    "input_power_w": input_power,
+                    "fluid_power_w": _filled(self.fluid_power),
+                    "propulsive_power_w": _filled(self.propulsive_power),
+                    "thrust_coefficient": thrust / self.dynamic_force_scale,
+                    "lateral_force_coefficient": lateral_force / self.dynamic_force_scale,
+                    "power_coefficient": input_power
                     / (self.dynamic_force_scale * self.config.freestream_speed_m_s),
-                    "max_wake_circulation_m2_s": self.max_wake_circulation,
-                    "newton_iterations": self.newton_iterations,
+                    "max_wake_circulation_m2_s": _filled(self.max_wake_circulation),
+                    "newton_iterations": _filled(self.newton_iterations),
                 }
             )
         out.update(self.extras)
@@ -280,9 +288,11 @@ class SimulationResult:
         sl = slice(start, stop)
         return Trajectory(
             q=self.q[sl], v=self.q_dot[sl], voltage=self.voltage[sl], root_torque=self.root_torque[sl],
-            thrust=self.thrust[sl], lateral_force=self.lateral_force[sl], input_power=self.input_power[sl],
-            fluid_power=self.fluid_power[sl], propulsive_power=self.propulsive_power[sl],
-            newton_iterations=self.newton_iterations[sl], max_wake_circulation=self.max_wake_circulation[sl],
+            thrust=_filled(self.thrust)[sl], lateral_force=_filled(self.lateral_force)[sl],
+            input_power=_filled(self.input_power)[sl], fluid_power=_filled(self.fluid_power)[sl],
+            propulsive_power=_filled(self.propulsive_power)[sl],
+            newton_iterations=_filled(self.newton_iterations)[sl],
+            max_wake_circulation=_filled(self.max_wake_circulation)[sl],
         )  # fmt: skip
 
     # ------------------------------------------------------------------ export

@@ -383,7 +383,7 @@ def _equilibrate_solve(A: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     return y * col
 
 
-def _exact_solution(EI, m, L, Theta, Cp, R, omega, theta0, x1, x2, a, b):
+def _exact_solution(EI, m, L, Theta, Cp, R, omega, theta0, x1, x2, a, b):  # noqa: C901 - one linear system, assembled block by block as derived
     """Assemble and solve the exact segment system; returns (V, shape, nodes, x1, x2, segs)."""
     x1, x2 = _check_electrodes(L, x1, x2)
     if omega <= 0:

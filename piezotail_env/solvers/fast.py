@@ -38,6 +38,12 @@ class FastCoupledSolver:
     :param wake_lumping: wake-row grouping (:data:`DEFAULT_WAKE_LUMPING`; 0 = every row exact).
     """
 
+    #: scratch arrays of run_interval, allocated by the first advance() (and again if n_dof changes)
+    _work: tuple[
+        np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+        np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+    ]  # fmt: skip
+
     def __init__(
         self,
         config: TailConfig,

@@ -52,7 +52,7 @@ def _solve_inplace(s, rhs, x, nn):
 
 # fmt: off
 @njit(**JIT_OPTIONS)
-def run_interval(
+def run_interval(  # noqa: C901 - numba kernel: one flat loop nest on purpose (no calls or allocation per step)
     theta, theta_dot, theta_ddot,          # (n_steps,) root pitch at the new levels
     dt, has_circuit, theta_c, eta1, eta2,  # scalars of the step and circuit
     s0, k_g, c_tot, k_tot0, f_theta, bvec,  # Newmark: S0, K_G, C + C_e + C_a, K_E + K_a, f_theta, B

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -31,6 +32,10 @@ from piezotail_env.config import TailConfig
 from piezotail_env.solvers.base import ConvergenceError, DivergenceError, Trajectory
 from piezotail_env.structure.beam import build_beam
 from piezotail_env.structure.newmark import BeamState, NewmarkIntegrator
+
+if TYPE_CHECKING:
+    from piezotail_env.fluid.uvlm import UVLMSolver
+    from piezotail_env.fluid.uvlm.jacobian import FluidJacobian
 
 __all__ = ["FLUID_MODELS", "WAKE_MODELS", "ConvergenceError", "CoupledSolver", "StepRecord"]
 
@@ -94,13 +99,13 @@ class CoupledSolver:
         self.dt = float(dt)
         self.fluid = fluid
         self.integrator = NewmarkIntegrator(self.beam, load_resistance_ohm, self.dt)
-        self.uvlm = None
-        self.jacobian = None
+        self.uvlm: UVLMSolver | None = None
+        self.jacobian: FluidJacobian | None = None
         if fluid == "uvlm":
             from piezotail_env.fluid.uvlm import UVLMSolver
             from piezotail_env.fluid.uvlm.jacobian import FluidJacobian
 
-            opts = {"reuse_wake_velocity": True}
+            opts: dict[str, Any] = {"reuse_wake_velocity": True}
             if wake == "free":
                 # a free wake rolls up: its filaments approach each other and the collocation
                 # points, and needs the larger core of the validation study (docs/validation.md)
@@ -120,7 +125,7 @@ class CoupledSolver:
         #: Newton loop converges to the same tolerance with a lagged Jacobian (quasi-Newton), only
         #: its rate changes (the medium fidelity uses 8; docs/medium.md)
         self.jacobian_interval = 1
-        self._c_a = None
+        self._c_a: np.ndarray | None = None  # -dF/dq_t of the fluid Jacobian, lagged (jacobian_interval)
 
     @property
     def load_resistance_ohm(self) -> float:
@@ -187,7 +192,8 @@ class CoupledSolver:
         return self._step_uvlm(s0, theta1, theta_dot1, theta_ddot1)
 
     def _step_uvlm(self, s0: BeamState, theta1: float, theta_dot1: float, theta_ddot1: float) -> StepRecord:
-        cfg, dt, uv = self.config, self.dt, self.uvlm
+        cfg, dt, uv, jac = self.config, self.dt, self.uvlm, self.jacobian
+        assert uv is not None and jac is not None  # step() calls this only with a UVLM
         n = self.beam.n_dof
         # predictor: q_tt^{n+1} = q_tt^n; on the Newmark manifold v = v_hat + (2/dt)(q - q_hat)
         q_hat = s0.q + dt * s0.v + 0.25 * dt * dt * s0.a
@@ -195,7 +201,7 @@ class CoupledSolver:
         q_it = q_hat + 0.25 * dt * dt * s0.a
         v_it = v_hat + 0.5 * dt * s0.a
         g_prev = f_prev = None
-        c_a = None
+        c_a: np.ndarray | None = None
         s1 = s0
         residual = math.inf
         iters = 0
@@ -212,7 +218,7 @@ class CoupledSolver:
                 break
             if c_a is None:
                 if self._c_a is None or (self.step_index - 1) % self.jacobian_interval == 0:
-                    self._c_a = -self.jacobian.matrix()
+                    self._c_a = -jac.matrix()
                 c_a = self._c_a
             force = res.generalized_force + c_a @ v_it
             s1 = self.integrator.step(s0, theta_dot1, theta_ddot1, force=force, added_damping=c_a)
@@ -220,7 +226,7 @@ class CoupledSolver:
                 residual = math.nan
                 break
             f_k = s1.q - q_it  # fixed-point residual of the quasi-Newton map q -> G(q)
-            residual = float(np.linalg.norm(f_k) / max(np.linalg.norm(s1.q), 1e-300))
+            residual = float(np.linalg.norm(f_k) / max(float(np.linalg.norm(s1.q)), 1e-300))
             if residual <= cfg.newton_tolerance and (refreshed or not self.refresh_wake_velocity):
                 break
             if self.refresh_wake_velocity and not refreshed and residual <= self.refresh_tolerance:
@@ -244,6 +250,7 @@ class CoupledSolver:
             v_it = v_hat + (2.0 / dt) * (q_it - q_hat)
         if not residual <= cfg.newton_tolerance:
             raise ConvergenceError(self.step_index, s0.t + dt, s1, residual)
+        assert res is not None  # converged, so the loop ran (max_newton_iterations >= 1)
         uv.advance()
         torque = self.integrator.root_torque(s1, theta_dot1, theta_ddot1) - float(res.moment_root_n_m[1])
         self.state = s1

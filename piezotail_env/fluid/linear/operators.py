@@ -31,6 +31,7 @@ import numpy as np
 from piezotail_env._version import __version__
 from piezotail_env.config import TailConfig
 from piezotail_env.fluid.uvlm.kernels import influence_matrix
+from piezotail_env.fluid.uvlm.lattice import Stations
 from piezotail_env.fluid.uvlm.solver import UVLMSolver
 from piezotail_env.fluid.uvlm.wake import wake_groups
 
@@ -92,7 +93,7 @@ class FastOperators:
                 raise ValueError(f"the fast model supports only {key}={ok!r}")
         uv = UVLMSolver(cfg, dt, **opts)
         st = uv.stations
-        self.stations = st
+        self.stations: Stations | None = st  # None when loaded from the cache
         nx, ny = st.nx, st.ny
         k = nx * ny
         n = st.n_dof
@@ -264,6 +265,7 @@ def build_operators(
     meta = {"key": key, "digest": _arrays_digest(arrays), "scalars": {k: getattr(ops, k) for k in _SCALARS}}
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(f".tmp{os.getpid()}.npz")
-    np.savez(tmp, __meta__=np.array(json.dumps(meta)), **arrays)
+    # mypy matches **arrays against savez's keyword-only allow_pickle: bool (the keys are array names)
+    np.savez(tmp, __meta__=np.array(json.dumps(meta)), **arrays)  # type: ignore[arg-type]
     os.replace(tmp, path)
     return ops

@@ -43,6 +43,7 @@ def steady_lift_slope(
     res = None
     for _ in range(int(wake_chords / udt) + 5):
         res = s.step(angle_rad, 0.0)
+    assert res is not None  # the loop runs at least 5 steps
     return res.lateral_force_n / (_q_ref(cfg) * angle_rad)
 
 

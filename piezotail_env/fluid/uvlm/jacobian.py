@@ -62,7 +62,7 @@ class FluidJacobian:
             self.n_mid = np.zeros((self.n_seg, 0))
             self.n_load = np.zeros((k, 0))
         self._w = np.zeros((self.n_seg, 3, k))
-        self._w_key = None
+        self._w_key: bytes | None = None
 
     def induction(self, seg: np.ndarray) -> np.ndarray:
         """W (S, 3, K): velocity at each bound leg's midpoint per unit circulation of each ring

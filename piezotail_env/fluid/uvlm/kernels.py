@@ -22,6 +22,7 @@ Conventions (see ``docs/uvlm.md``):
 from __future__ import annotations
 
 import math
+from typing import Literal, TypedDict
 
 import numpy as np
 from numba import njit
@@ -43,9 +44,19 @@ __all__ = [
     "lattice_geometry",
 ]
 
+
+class _JitOptions(TypedDict):
+    """The keyword arguments of ``njit`` used here (typed, so ``njit(**JIT_OPTIONS)`` type-checks)."""
+
+    cache: bool
+    fastmath: bool
+    nogil: bool
+    error_model: Literal["python", "numpy"]
+
+
 #: All numba flags of the package, in one place. ``fastmath`` lets LLVM vectorise the Biot-Savart
 #: inner loop (about 2x); results agree with the plain-numpy twins in ``tests/naive.py`` to ~1e-13.
-JIT_OPTIONS = {"cache": True, "fastmath": True, "nogil": True, "error_model": "numpy"}
+JIT_OPTIONS: _JitOptions = {"cache": True, "fastmath": True, "nogil": True, "error_model": "numpy"}
 
 _INV_4PI = 1.0 / (4.0 * math.pi)
 #: Absolute regularisation (m^2 and m^4) against division by zero at a segment's end points.
@@ -295,7 +306,7 @@ def coarse_wake_segment_count(n_groups: int, n_cols: int) -> int:
 
 
 @njit(**JIT_OPTIONS)
-def coarse_wake_segments(lines, gam, head, starts, gbar, far):
+def coarse_wake_segments(lines, gam, head, starts, gbar, far):  # noqa: C901 - numba kernel: one flat loop nest on purpose
     """Far segments of the wake with its rings amalgamated into groups (far-wake coarsening).
 
     Group g holds rings ``starts[g] + 1 .. starts[g + 1]`` (ring m between lines m-1 and m, as in

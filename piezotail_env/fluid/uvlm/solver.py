@@ -188,12 +188,12 @@ class UVLMSolver:
         self._g_hist = np.zeros((2, self.n_panels))  # Gamma^n, Gamma^{n-1}
         self.time_s = 0.0
         self.n_steps = 0
-        self._geom_key = None
-        self._geom = None
-        self._wake_key = None
-        self._wake_vel = None
+        self._geom_key: tuple[float, bytes] | None = None
+        self._geom: Geometry | None = None
+        self._wake_key: tuple[tuple[float, bytes] | None, int] | None = None
+        self._wake_vel: tuple[np.ndarray, np.ndarray] | None = None
         self._refresh_far = False
-        self._last = None
+        self._last: tuple[Geometry, np.ndarray, np.ndarray, float, np.ndarray] | None = None
 
     @property
     def wake_rows(self) -> int:
@@ -224,6 +224,7 @@ class UVLMSolver:
             geom = build_geometry(self.stations, float(theta), q)
             influence_matrix(geom.verts, geom.colloc, geom.normals, self._core2, self._aic)
             self._geom, self._geom_key, self._geom_q = geom, key, q
+        assert self._geom is not None  # set together with _geom_key (never None after a prepare)
         return self._geom
 
     def influence(self) -> np.ndarray:
@@ -256,6 +257,7 @@ class UVLMSolver:
                 self._add_induced(geom.colloc, self._mirror_col, far, v_col)
                 self._add_induced(mids, self._mirror_mid, far, v_mid)
             self._wake_vel, self._wake_key = (v_col, v_mid), far_key
+        assert self._wake_vel is not None  # set together with _wake_key
         v_col = self._wake_vel[0].copy()
         v_mid = self._wake_vel[1].copy()
         if near.shape[1]:
@@ -283,7 +285,7 @@ class UVLMSolver:
         return self._core2
 
     @property
-    def last_solve(self):
+    def last_solve(self) -> tuple[Geometry, np.ndarray, np.ndarray, float, np.ndarray] | None:
         """(geometry, ring circulations (K,), bound segments (7, S_b), theta_dot, q_dot) of the last
         :meth:`solve` of this step, or None after :meth:`advance`."""
         return self._last
@@ -405,9 +407,8 @@ class UVLMSolver:
     def wake_vertices(self) -> np.ndarray:
         """Wake vertex lines (rows + 1, Ny + 1, 3), line 0 = trailing leg of the last bound row at
         the last solved geometry (or at the last prepared one), newest first (m)."""
-        if self._geom is None:
-            self.prepare(0.0)
-        return self.wake.ordered_lines(self.shed_line(self._geom))
+        geom = self._geom if self._geom is not None else self.prepare(0.0)
+        return self.wake.ordered_lines(self.shed_line(geom))
 
     def max_wake_circulation(self) -> float:
         """max |Gamma| over the wake rings (m^2/s), the quantity of the paper's fig. 5."""
