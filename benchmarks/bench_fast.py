@@ -15,6 +15,7 @@ import csv
 import math
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -22,6 +23,10 @@ import piezotail_env as pt
 from piezotail_env.kinematics import HarmonicPitch
 from piezotail_env.solvers.fast import FastCoupledSolver
 from piezotail_env.solvers.reference import CoupledSolver
+
+# the fast model's Python step-by-step twin (NaiveFastSolver) lives with the tests, not in the package
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from naive import NaiveFastSolver  # noqa: E402
 
 QUANTITIES = ("harvested_power_w", "voltage_amplitude_v", "tip_amplitude_ratio", "thrust_n", "input_power_w")
 
@@ -40,19 +45,22 @@ def speed(k: float = 4.0, ref_steps: int = 100, fast_steps: int = 20000) -> dict
     fs = FastCoupledSolver(cfg, 2e4, dt)
     fs.reset(thdd[0])
     cap = fs.ops.capacity
-    fs.run(th[1 : cap + 2], thd[1 : cap + 2], thdd[1 : cap + 2])  # fill the wake, JIT warm-up
+    fs.advance(th[1 : cap + 2], thd[1 : cap + 2], thdd[1 : cap + 2])  # fill the wake, JIT warm-up
     t0 = time.perf_counter()
-    fs.run(th[1 : fast_steps + 1], thd[1 : fast_steps + 1], thdd[1 : fast_steps + 1])
+    fs.advance(th[1 : fast_steps + 1], thd[1 : fast_steps + 1], thdd[1 : fast_steps + 1])
     fast_rate = fast_steps / (time.perf_counter() - t0)
+    # the Python step-by-step twin on the same operators, its wake buffer full as well
+    py = NaiveFastSolver(cfg, 2e4, dt, operators=fs.ops)
+    py.reset(thdd[0])
+    py.advance(th[1 : cap + 2], thd[1 : cap + 2], thdd[1 : cap + 2])
     t0 = time.perf_counter()
     for i in range(1, 201):
-        fs.step(th[i], thd[i], thdd[i])
+        py.step(th[i], thd[i], thdd[i])
     py_rate = 200 / (time.perf_counter() - t0)
     ref = CoupledSolver(cfg, 2e4, dt, fluid="uvlm")
     ref.reset(thdd[0])
     n_fill = cap + 2  # reference wake full too (its cost grows with the wake)
-    for i in range(1, n_fill):
-        ref.step(th[i], thd[i], thdd[i])
+    ref.advance(th[1:n_fill], thd[1:n_fill], thdd[1:n_fill])
     t0 = time.perf_counter()
     for i in range(n_fill, n_fill + ref_steps):
         ref.step(th[i], thd[i], thdd[i])

@@ -22,7 +22,8 @@ import numpy as np
 
 import piezotail_env as pt
 from piezotail_env.kinematics import HarmonicPitch
-from piezotail_env.solvers.medium import DEFAULT_FAR_WAKE_COARSENING, medium_solver
+from piezotail_env.solvers import make_solver
+from piezotail_env.solvers.medium import DEFAULT_FAR_WAKE_COARSENING
 from piezotail_env.solvers.reference import CoupledSolver
 
 
@@ -68,11 +69,12 @@ def _run(
                        rec.state.q[-2] if rec.state.q.size else 0.0, rec.newton_iterations)  # fmt: skip
     elapsed = time.perf_counter() - t0
     last = hist[-int(round(2 / f / dt)) :]
-    wk = s.uvlm.wake
+    uv = s.uvlm
+    n_groups = len(uv.wake_influence.groups(uv.wake.count)) - 1 if coarsening else uv.wake.count
     return {"voltage_amplitude_v": 0.5 * np.ptp(last[:, 0]), "thrust_n": last[:, 1].mean(),
             "input_power_w": last[:, 2].mean(), "tip_amplitude_m": 0.5 * np.ptp(last[:, 3]),
             "solves_per_step": hist[:, 4].mean(), "steps_per_s": n / elapsed,
-            "wake_groups": len(wk.groups()) - 1 if coarsening else wk.count}  # fmt: skip
+            "wake_groups": n_groups}  # fmt: skip
 
 
 # (piezo, k, theta0 deg, steps per period or None = simulate's default)
@@ -109,15 +111,14 @@ def speed(k: float = 6.0, steps: int = 200) -> dict:
     f = cfg.frequency_hz(k)
     dt = pt.default_time_step(cfg, f)
     out = {"k": k, "dt_s": dt}
-    for name, solver in (("medium", medium_solver(cfg, 2e4, dt)),
-                         ("reference", CoupledSolver(cfg, 2e4, dt, fluid="uvlm"))):  # fmt: skip
+    for name in ("medium", "reference"):
+        solver = make_solver(name, cfg, dt, 2e4, fluid="uvlm")
         cap = solver.uvlm.wake_capacity
         n = cap + 2 + steps
         motion = HarmonicPitch(math.radians(8.0), f, ramp_time_s=2.0 / f)
         th, thd, thdd = motion.evaluate(np.arange(n + 1) * dt)
         solver.reset(thdd[0])
-        for i in range(1, cap + 2):
-            solver.step(th[i], thd[i], thdd[i])
+        solver.advance(th[1 : cap + 2], thd[1 : cap + 2], thdd[1 : cap + 2])  # fill the wake
         t0 = time.perf_counter()
         for i in range(cap + 2, n + 1):
             solver.step(th[i], thd[i], thdd[i])

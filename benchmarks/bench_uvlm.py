@@ -15,8 +15,18 @@ import time
 import numpy as np
 
 from piezotail_env.config import TailConfig
-from piezotail_env.fluid.uvlm import UVLMSolver, default_time_step
+from piezotail_env.fluid.uvlm import UVLMSolver
 from piezotail_env.fluid.uvlm import kernels as K
+
+#: Steps per pitch period of these timings: the rule of the former
+#: ``piezotail_env.fluid.uvlm.default_time_step``, with which the figures in docs/performance.md were
+#: measured (``piezotail_env.default_time_step`` of simulate() takes at least 96).
+STEPS_PER_PERIOD = 64
+
+
+def default_time_step(cfg: TailConfig, frequency_hz: float) -> float:
+    """The paper's U dt / c = 1 / (4 Nx + 1), refined to at least STEPS_PER_PERIOD steps per period."""
+    return min(cfg.paper_time_step_s, 1.0 / (frequency_hz * STEPS_PER_PERIOD))
 
 
 def run(cfg, wake_length, n_steps, wake="prescribed", solves=1, k=2.0, **kw):

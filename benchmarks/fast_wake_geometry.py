@@ -3,17 +3,19 @@ geometric nonlinearity of the wake closes (run by hand, ~30 s per case per varia
 
     python benchmarks/fast_wake_geometry.py uni 6 2e4      # tail (uni|bare), k, R (Ohm)
 
-The fast model's Python step is run with its wake term replaced by exact Biot-Savart over the
-wake rows at their shed lateral positions Z_m (the trailing edge's Z when the row was shed),
-evaluated relative to the plate at the Newmark predictor. Variants: "displaced" (z normals),
-"+normals" (exact collocation normals), "+x" (rows' x at the rotated trailing edge, as the
-reference sheds them). Compare with the reference's values in docs/fast.md ("Agreement at 8 deg").
+The fast model's Python step (``NaiveFastSolver`` of ``tests/naive.py``) is run with its wake term
+replaced by exact Biot-Savart over the wake rows at their shed lateral positions Z_m (the trailing
+edge's Z when the row was shed), evaluated relative to the plate at the Newmark predictor.
+Variants: "displaced" (z normals), "+normals" (exact collocation normals), "+x" (rows' x at the
+rotated trailing edge, as the reference sheds them). Compare with the reference's values in
+docs/fast.md ("Agreement at 8 deg").
 """
 
 from __future__ import annotations
 
 import math
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -21,20 +23,24 @@ import piezotail_env as pt
 from piezotail_env.fluid.uvlm import UVLMSolver
 from piezotail_env.fluid.uvlm.kernels import influence_matrix
 from piezotail_env.kinematics import HarmonicPitch
-from piezotail_env.solvers.fast import FastCoupledSolver
+
+# the fast model's Python step (NaiveFastSolver.step, the numba kernel's twin) lives with the tests,
+# not in the package: its wake term (_wake_term) is the hook this diagnostic replaces
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from naive import NaiveFastSolver  # noqa: E402
 
 
-class DisplacedWakeSolver(FastCoupledSolver):
+class DisplacedWakeSolver(NaiveFastSolver):
     """The fast model with a geometrically exact (displaced) wake term; slow (Python + BS)."""
 
     exact_normals = False
     shift_x = False
 
     def reset(self, theta_ddot0=0.0):
-        rec = super().reset(theta_ddot0)
+        out = super().reset(theta_ddot0)  # a Trajectory (one row)
         self.z_lines = np.zeros(self.ops.capacity)
         self.core2 = UVLMSolver(self.config, self.dt).core_radius_squared
-        return rec
+        return out
 
     def _plate(self, theta, q, x, nrow, dnrow=None):
         nd = self.beam.n_dof
@@ -110,7 +116,7 @@ def run(cls, piezo: bool, k: float, r: float, cycles: int = 8, amp_deg: float = 
 
 def main() -> None:
     piezo, k, r = sys.argv[1] == "uni", float(sys.argv[2]), float(sys.argv[3])
-    print("planar (the fast model)", run(FastCoupledSolver, piezo, k, r))
+    print("planar (the fast model)", run(NaiveFastSolver, piezo, k, r))
     for name, normals, shift in (("displaced", False, False), ("+normals", True, False), ("+x", True, True)):
         cls = type(name, (DisplacedWakeSolver,), {"exact_normals": normals, "shift_x": shift})
         print(name, run(cls, piezo, k, r), flush=True)
