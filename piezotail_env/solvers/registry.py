@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from piezotail_env.config import TailConfig
+from piezotail_env.solvers.accurate import AccurateSolver
 from piezotail_env.solvers.base import Solver
 from piezotail_env.solvers.fast import FastCoupledSolver
 from piezotail_env.solvers.medium import medium_solver
@@ -108,6 +109,10 @@ def _fast(config, dt, r, *, fluid, wake, **options):
     return FastCoupledSolver(config, r, dt, **options)
 
 
+def _accurate(config, dt, r, *, fluid, wake, **options):
+    return AccurateSolver(config, r, dt, **options)
+
+
 register(Fidelity(
     "reference",
     "the nonlinear 3D UVLM, strongly coupled (Newton with the analytic fluid Jacobian); about one env step/s",
@@ -124,6 +129,14 @@ register(Fidelity(
     "the linearised frozen-wake UVLM, one linear solve per step (~500x faster); exact to first order, "
     "overstates the in-water resonance at large amplitude (docs/fast.md)",
     _fast, ("uvlm",), ("prescribed",),
+))  # fmt: skip
+
+register(Fidelity(
+    "accurate",
+    "the reference's nonlinear UVLM (displaced wake, deflected lattice) with one lattice per step at a "
+    "velocity-extrapolated predictor, the interval in one numba call: within ~1 % of medium, 4-5x faster "
+    "(docs/accurate.md)",
+    _accurate, ("uvlm",), ("prescribed",),
 ))  # fmt: skip
 
 #: The registered fidelities, in registration order.

@@ -1,0 +1,220 @@
+"""The ``accurate`` fidelity: the reference's geometrically nonlinear UVLM, strongly coupled, with a
+whole control interval in one numba call (:mod:`piezotail_env.solvers.accurate_kernel`,
+docs/accurate.md).
+
+It keeps every nonlinearity the reference needs at large amplitude (the wake at its shed lateral
+positions, the deflected and rotated lattice with exact normals and body velocities, the loads
+on the deflected lattice) and the medium fidelity's numerical settings (far wake coarsened into
+geometric groups, Newton tolerance 1e-5), and differs from the reference in how a step is solved:
+one lattice per step at the Newmark predictor, the circulation linear in the new beam velocity
+there, and a quasi-Newton iteration with the linearised lattice's added damping and stiffness.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from piezotail_env.config import TailConfig
+from piezotail_env.fluid.linear.operators import FastOperators, build_operators
+from piezotail_env.fluid.uvlm.lattice import lattice_mirrors
+from piezotail_env.fluid.uvlm.solver import UVLMSolver
+from piezotail_env.solvers.accurate_kernel import N_OUT, STATUS_CONVERGENCE, STATUS_OK, run_interval
+from piezotail_env.solvers.base import ConvergenceError, DivergenceError, Trajectory
+from piezotail_env.structure.beam import build_beam
+from piezotail_env.structure.newmark import BeamState, NewmarkIntegrator
+
+__all__ = ["ACCURATE_FAR_WAKE_COARSENING", "ACCURATE_NEWTON_TOLERANCE", "AccurateSolver"]
+
+#: Far-wake coarsening (the medium fidelity's; docs/medium.md: ~1 % on thrust at k = 6, 8 deg).
+ACCURATE_FAR_WAKE_COARSENING = 0.1
+#: Tolerance of the coupled iteration on the relative change of q (eq. 51; the medium's).
+ACCURATE_NEWTON_TOLERANCE = 1e-5
+
+
+def _mirror_tables(mirror: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(evaluated points, source row of every point, sign of v) of a span mirror (lattice.SpanMirror)."""
+    p = np.arange(mirror.size)
+    evaluated = np.flatnonzero(p <= mirror)
+    pos = np.empty(mirror.size, dtype=np.int64)
+    pos[evaluated] = np.arange(evaluated.size)
+    return evaluated.astype(np.int64), pos[np.minimum(p, mirror)], np.where(p <= mirror, 1.0, -1.0)
+
+
+class AccurateSolver:
+    """Beam + circuit + nonlinear UVLM (prescribed wake), one numba call per control interval.
+
+    :param config: the tail. :param load_resistance_ohm: R (Ohm). :param dt: time step (s).
+    :param far_wake_coarsening: far-wake grouping for the body's view of the wake, in [0, 1]
+        (0 = every ring exact).
+    :param tolerance: relative change of q that ends the coupled iteration, in (0, 1e-2].
+    :param uvlm_options: lattice keywords of :class:`~piezotail_env.fluid.uvlm.UVLMSolver`
+        (``wake_length_chords``, ``core_radius``, ``shed_offset``, ``tip_inset``).
+    :param operators: the linearised lattice of (config, dt) (its added damping and stiffness
+        are the iteration's Jacobian); built (or loaded from ``cache_dir``) when None.
+    """
+
+    def __init__(
+        self,
+        config: TailConfig,
+        load_resistance_ohm: float,
+        dt: float,
+        far_wake_coarsening: float = ACCURATE_FAR_WAKE_COARSENING,
+        tolerance: float = ACCURATE_NEWTON_TOLERANCE,
+        uvlm_options: dict[str, Any] | None = None,
+        operators: FastOperators | None = None,
+        cache_dir: str | None = None,
+    ) -> None:
+        if not isinstance(config, TailConfig):
+            raise ValueError(f"config must be a TailConfig, got {type(config).__name__}")
+        if not (0.0 <= far_wake_coarsening <= 1.0):
+            raise ValueError(f"far_wake_coarsening must be in [0, 1], got {far_wake_coarsening!r}")
+        if not (0.0 < tolerance <= 1e-2):
+            raise ValueError(f"tolerance must be in (0, 1e-2], got {tolerance!r}")
+        opts = dict(uvlm_options or {})
+        for key in opts:
+            if key not in ("wake_length_chords", "core_radius", "shed_offset", "tip_inset"):
+                raise ValueError(f"the accurate fidelity does not take uvlm option {key!r}")
+        self.config = config
+        self.dt = float(dt)
+        self.beam = build_beam(config)
+        uv = UVLMSolver(config, self.dt, **opts)
+        self._uv = uv
+        st = uv.stations
+        self.stations = st
+        self.far_wake_coarsening = float(far_wake_coarsening)
+        self.tolerance = float(tolerance)
+        self.max_iterations = int(config.max_newton_iterations)
+        #: lattices built per step: 1 = at the Newmark predictor only (docs/accurate.md)
+        self.geometry_passes = 1
+        #: with geometry_passes > 1: re-evaluate the far wake on the last lattice (as the reference)
+        self.refresh_far_wake = False
+        #: predictor of the new acceleration: a^n + e (a^n - a^{n-1}) (docs/accurate.md)
+        self.extrapolation = 1.0
+        if operators is None:
+            operators = build_operators(config, self.dt, opts, cache_dir=cache_dir)
+        n = self.beam.n_dof
+        self._c_a = np.ascontiguousarray(-operators.p_gen @ operators.z_v) if n else np.zeros((0, 0))
+        self._k_a = np.ascontiguousarray(-operators.p_gen @ operators.z_q) if n else np.zeros((0, 0))
+        col, mid = lattice_mirrors(st.nx, st.ny)
+        self._col = _mirror_tables(col)
+        self._mid = _mirror_tables(mid)
+        self._ring_seg, self._ring_sign = uv_ring_incidence(st.nx, st.ny)
+        self._offset = float(st.x_vert[st.nx] - st.x_col[st.nx - 1])
+        self._stn = tuple(
+            np.ascontiguousarray(a, dtype=np.float64)
+            for a in (st.x_vert, st.y_vert, st.x_col, st.y_mid, st.x_load, np.diff(st.x_panel))
+        )
+        self._interp = tuple(
+            np.ascontiguousarray(a, dtype=np.float64) for a in (st.n_stack, st.n_col, st.n_vert, st.n_load)
+        )
+        self.state: BeamState | None = None
+        self.step_index = 0
+        self.set_load_resistance(load_resistance_ohm)
+
+    @property
+    def n_dof(self) -> int:
+        return self.beam.n_dof
+
+    @property
+    def load_resistance_ohm(self) -> float:
+        return self.integrator.load_resistance_ohm
+
+    def set_load_resistance(self, load_resistance_ohm: float) -> None:
+        """Change R for the following steps (the circuit recursion's eta_1, eta_2, eq. 37)."""
+        self.integrator = NewmarkIntegrator(self.beam, load_resistance_ohm, self.dt)
+        b = self.beam
+        self._c_tot = np.ascontiguousarray(b.damping + self.integrator.electric_damping)
+
+    def reset(self, theta_ddot0: float = 0.0) -> Trajectory:
+        """Tail at rest and undeformed, fluid at rest (no wake), V = 0, at t = 0."""
+        uv = self._uv
+        self.state = self.integrator.initial_state(theta_ddot0)
+        self.step_index = 0
+        self._v_prev = self.state.v.copy()
+        k = uv.n_panels
+        self._g0 = np.zeros(k)
+        self._g1 = np.zeros(k)
+        cap = uv.wake_capacity
+        self._lines = np.zeros((cap, uv.ny + 1, 3))
+        self._wgam = np.zeros((cap, uv.ny))
+        self._head_count = np.array([cap - 1, 0], dtype=np.int64)
+        out = Trajectory.empty(1, self.beam.n_dof)
+        out.root_torque[0] = self.integrator.root_torque(self.state, 0.0, theta_ddot0)
+        return out
+
+    def advance(self, theta: np.ndarray, theta_dot: np.ndarray, theta_ddot: np.ndarray) -> Trajectory:
+        """Advance len(theta) steps in one numba call (see the module docstring)."""
+        if self.state is None:
+            raise RuntimeError("call reset() before advance()")
+        theta = np.ascontiguousarray(theta, dtype=np.float64)
+        theta_dot = np.ascontiguousarray(theta_dot, dtype=np.float64)
+        theta_ddot = np.ascontiguousarray(theta_ddot, dtype=np.float64)
+        n_steps = theta.shape[0]
+        s = self.state
+        nd = self.beam.n_dof
+        q, v, a = s.q.copy(), s.v.copy(), s.a.copy()
+        volt = np.array([s.voltage])
+        out = np.zeros((n_steps, N_OUT))
+        q_hist = np.zeros((n_steps, nd))
+        v_hist = np.zeros((n_steps, nd))
+        b, integ, cfg, uv = self.beam, self.integrator, self.config, self._uv
+        status, bad = run_interval(  # type: ignore[call-arg]  # numba.Dispatcher stub: fixed arity
+            theta, theta_dot, theta_ddot,
+            self.dt, cfg.freestream_speed_m_s, cfg.fluid_density, uv.core_radius_squared, self.tolerance,
+            self.max_iterations,
+            *self._stn[:6], float(self.stations.dy), *self._interp[:2], self._interp[2], self._interp[3],
+            *self._col, *self._mid, self._ring_seg, self._ring_sign,
+            np.ascontiguousarray(b.mass), self._c_tot, np.ascontiguousarray(b.stiffness_bending),
+            np.ascontiguousarray(b.stiffness_geometric), np.ascontiguousarray(b.inertial_load),
+            np.ascontiguousarray(b.coupling_vector), bool(integ.has_circuit), float(integ.theta_c),
+            float(integ.eta1), float(integ.eta2), float(b.rotary_inertia),
+            self._c_a, self._k_a,
+            self.far_wake_coarsening, cfg.freestream_speed_m_s * self.dt, self._offset,
+            self.geometry_passes, self.refresh_far_wake, self.extrapolation,
+            q, v, a, self._v_prev, volt, self._g0, self._g1, self._lines, self._wgam, self._head_count,
+            out, q_hist, v_hist,
+        )  # fmt: skip
+        if status != STATUS_OK:
+            t_bad = s.t + (bad + 1) * self.dt
+            self.step_index += bad + 1
+            if status == STATUS_CONVERGENCE:
+                raise ConvergenceError(self.step_index, t_bad, s, math.nan)
+            raise DivergenceError(self.step_index, t_bad, "non-finite state or load")
+        self.step_index += n_steps
+        self.state = BeamState(s.t + n_steps * self.dt, q, v, a, float(volt[0]))
+        return Trajectory(
+            q=q_hist, v=v_hist, voltage=out[:, 5], root_torque=out[:, 4], thrust=out[:, 0],
+            lateral_force=out[:, 1], input_power=out[:, 2], fluid_power=out[:, 3],
+            propulsive_power=out[:, 0] * cfg.freestream_speed_m_s, newton_iterations=out[:, 6].copy(),
+            max_wake_circulation=out[:, 7].copy(),
+        )  # fmt: skip
+
+    def wake_snapshot(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Wake ring circulations (rows, Ny) and vertex lines (rows + 1, Ny + 1, 3), newest first."""
+        if self.state is None:
+            return None
+        head, count = (int(x) for x in self._head_count)
+        cap = self._lines.shape[0]
+        slots = (head - np.arange(count) + cap) % cap
+        # line 0, the trailing leg at the last geometry, is the newest line before its convection
+        te = self._lines[head] - np.array([self.config.freestream_speed_m_s * self.dt, 0.0, 0.0])
+        lines = np.concatenate([te[None], self._lines[slots]], axis=0) if count else te[None]
+        return self._wgam[slots].copy(), lines
+
+
+def uv_ring_incidence(nx: int, ny: int) -> tuple[np.ndarray, np.ndarray]:
+    """(K, 4) segment indices and signs of each ring in ``kernels.lattice_segments`` order: the
+    leading (+1) and trailing (-1) spanwise legs, the left (-1) and right (+1) streamwise legs."""
+    n_span = (nx + 1) * ny
+    k = nx * ny
+    seg = np.empty((k, 4), dtype=np.int64)
+    sign = np.empty((k, 4))
+    for i in range(nx):
+        for j in range(ny):
+            r = i * ny + j
+            seg[r] = (i * ny + j, (i + 1) * ny + j, n_span + i * (ny + 1) + j, n_span + i * (ny + 1) + j + 1)
+            sign[r] = (1.0, -1.0, -1.0, 1.0)
+    return seg, sign

@@ -1,0 +1,605 @@
+"""Numba kernel of the ``accurate`` fidelity: one control interval of the geometrically nonlinear,
+strongly coupled UVLM step in one call (docs/accurate.md).
+
+Per step (new level n+1, root pitch given there):
+
+1. the Newmark predictor q* = q_hat + dt^2/4 a^n (eq. 42 with a^{n+1} = a^n);
+2. the lattice at (theta^{n+1}, q*) (the deflected, rotated plate: exact normals, body velocities),
+   the influence matrix on the half span (span symmetry) and its LU factors, the wake's induced
+   velocity at the collocation points and the bound legs' midpoints (the first wake ring exact,
+   the rest coarsened into geometric groups, as in the medium fidelity), and the bound lattice's
+   own induction at the midpoints per unit ring circulation;
+3. at that geometry the circulation is linear in the new-level beam velocity,
+   Gamma = gamma_0 + Z q_t (one LU solve per right-hand side), and the loads (Kutta-Joukowski on
+   every leg, rho A dmu/dt n) are evaluated on the deflected lattice for any q_t at the cost of
+   a few small products;
+4. Newmark (eqs. 41-48, the circuit condensed) with the fluid load linearised as
+   F ~ F(q_t*) - C_a (q_t - q_t*) - K_a (q - q*), C_a and K_a the linearised lattice's added
+   damping and stiffness (:mod:`piezotail_env.fluid.linear.operators`), iterated (Anderson,
+   depth 1) until the relative change of q is below the tolerance (eq. 51); each iteration costs
+   one load evaluation and one 16 x 16 back substitution, no geometry;
+5. accept: convect the prescribed wake, shed the trailing-edge row (Kutta), store Gamma.
+
+The geometry is frozen at the predictor within the step: q^{n+1} - q* = dt^2/4 (a^{n+1} - a^n),
+an O(dt^3) change whose effect on the loads is carried by K_a. Every work array is allocated once
+per call, none per step.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from piezotail_env.fluid.uvlm.kernels import (
+    JIT_OPTIONS,
+    coarse_wake_segments,
+    induced_velocity,
+    influence_matrix,
+    lattice_geometry,
+    lattice_segments,
+    leg_forces,
+    near_wake_segments,
+    ring_induction_matrix,
+    wake_segments,
+)
+
+__all__ = [
+    "N_OUT",
+    "STATUS_CONVERGENCE",
+    "STATUS_NONFINITE",
+    "STATUS_OK",
+    "run_interval",
+    "wake_group_starts",
+]
+
+#: Columns of ``out``: thrust, lateral force, input power, fluid power, root torque, voltage,
+#: Newton iterations, max |Gamma| of the wake.
+N_OUT = 8
+STATUS_OK = 0
+STATUS_CONVERGENCE = 1
+STATUS_NONFINITE = 2
+
+
+@njit(**JIT_OPTIONS)
+def lu_factor(a, piv):
+    """In-place LU with partial pivoting of the square ``a``; row swaps in ``piv``."""
+    n = a.shape[0]
+    for k in range(n):
+        p = k
+        best = abs(a[k, k])
+        for i in range(k + 1, n):
+            if abs(a[i, k]) > best:
+                best = abs(a[i, k])
+                p = i
+        piv[k] = p
+        if p != k:
+            for j in range(n):
+                t = a[k, j]
+                a[k, j] = a[p, j]
+                a[p, j] = t
+        inv = 1.0 / a[k, k]
+        for i in range(k + 1, n):
+            a[i, k] *= inv
+            f = a[i, k]
+            if f != 0.0:
+                for j in range(k + 1, n):
+                    a[i, j] -= f * a[k, j]
+
+
+@njit(**JIT_OPTIONS)
+def lu_solve(lu, piv, b):
+    """Solve in place: ``b`` <- A^-1 b with the factors of :func:`lu_factor`."""
+    n = lu.shape[0]
+    for k in range(n):
+        p = piv[k]
+        if p != k:
+            t = b[k]
+            b[k] = b[p]
+            b[p] = t
+    for i in range(n):
+        acc = b[i]
+        for j in range(i):
+            acc -= lu[i, j] * b[j]
+        b[i] = acc
+    for i in range(n - 1, -1, -1):
+        acc = b[i]
+        for j in range(i + 1, n):
+            acc -= lu[i, j] * b[j]
+        b[i] = acc / lu[i, i]
+
+
+@njit(**JIT_OPTIONS)
+def wake_group_starts(count, row_m, offset_m, coarsening, out):
+    """The coarsened far wake's group boundaries at ``count`` rings into ``out``; returns the number
+    of boundaries. Group 0 is ring 1 alone; beyond it, a group starting at age m holds
+    max(1, floor(coarsening (offset + m row) / row)) rings (``fluid.uvlm.wake.wake_groups``)."""
+    out[0] = 0
+    n = 1
+    m = 0
+    while m < count:
+        size = max(1, int(math.floor(coarsening * (offset_m + m * row_m) / row_m)))
+        m = min(count, m + size)
+        out[n] = m
+        n += 1
+    if out[1] != 1:  # make ring 1 its own group
+        for i in range(n, 1, -1):
+            out[i] = out[i - 1]
+        out[1] = 1
+        n += 1
+    return n
+
+
+@njit(**JIT_OPTIONS)
+def _mirror_add(half, src, sign, out):
+    """out[p] += half[src[p]] with the y component times sign[p] (span symmetry)."""
+    for p in range(out.shape[0]):
+        h = src[p]
+        out[p, 0] += half[h, 0]
+        out[p, 1] += sign[p] * half[h, 1]
+        out[p, 2] += half[h, 2]
+
+
+@njit(**JIT_OPTIONS)
+def _gather(points, idx, out):
+    for p in range(idx.shape[0]):
+        for d in range(3):
+            out[p, d] = points[idx[p], d]
+
+
+# fmt: off
+@njit(**JIT_OPTIONS)
+def _loads(  # noqa: C901 - numba kernel: one flat pass over the lattice's legs and panels
+    gh, col_src, verts, seg, nx, ny, vb_half, mid_src, mid_sign, v_wake_mid, speed, rho,
+    theta_dot, v, n_vert, n_load, z0, z2, areas, load_pts, load_normals, g0, g1, dt,
+    gam, gdot, vel, vmid_body, f_leg, wv, fz_sp, fz_st, fz_un, gen, tot,
+):
+    """Loads of the deflected lattice for the half-span circulation ``gh`` and beam velocity ``v``
+    (the quantities of ``fluid.uvlm.loads.compute_loads``). Writes ``gam`` (K,), the generalized
+    force ``gen`` and ``tot`` = (thrust, lateral force, M_y, fluid power, input power)."""
+    k_tot = nx * ny
+    n_dof = v.shape[0]
+    for r in range(k_tot):
+        gam[r] = gh[col_src[r]]
+    lattice_segments(verts, gam.reshape((nx, ny)), seg)
+    n_seg = seg.shape[1]
+    n_span = (nx + 1) * ny
+    # bound induction at the midpoints: evaluated half (rings folded), mirrored
+    n_half = vb_half.shape[0]
+    kh = vb_half.shape[2]
+    for p in range(n_seg):
+        h = mid_src[p]
+        ux = 0.0
+        uy = 0.0
+        uz = 0.0
+        for c in range(kh):
+            g = gh[c]
+            ux += vb_half[h, 0, c] * g
+            uy += vb_half[h, 1, c] * g
+            uz += vb_half[h, 2, c] * g
+        vel[p, 0] = speed + v_wake_mid[p, 0] + ux
+        vel[p, 1] = v_wake_mid[p, 1] + mid_sign[p] * uy
+        vel[p, 2] = v_wake_mid[p, 2] + uz
+    _ = n_half
+    # body velocity of the vertices (theta_dot Y x r + w_t z_B), averaged onto the midpoints
+    for i in range(nx + 1):
+        wd = 0.0
+        for d in range(n_dof):
+            wd += n_vert[i, d] * v[d]
+        wv[i] = wd
+    for i in range(nx + 1):
+        for j in range(ny):
+            p = i * ny + j
+            vx = 0.5 * theta_dot * (verts[i, j, 2] + verts[i, j + 1, 2]) + wv[i] * z0
+            vz = -0.5 * theta_dot * (verts[i, j, 0] + verts[i, j + 1, 0]) + wv[i] * z2
+            vmid_body[p, 0] = vx
+            vmid_body[p, 1] = 0.0
+            vmid_body[p, 2] = vz
+    for i in range(nx):
+        for j in range(ny + 1):
+            p = n_span + i * (ny + 1) + j
+            vx = 0.5 * theta_dot * (verts[i, j, 2] + verts[i + 1, j, 2]) + 0.5 * (wv[i] + wv[i + 1]) * z0
+            vz = -0.5 * theta_dot * (verts[i, j, 0] + verts[i + 1, j, 0]) + 0.5 * (wv[i] + wv[i + 1]) * z2
+            vmid_body[p, 0] = vx
+            vmid_body[p, 1] = 0.0
+            vmid_body[p, 2] = vz
+    for p in range(n_seg):
+        for d in range(3):
+            vel[p, d] -= vmid_body[p, d]
+    # the trailing legs of the last ring row are force-free (their vorticity is the wake's)
+    te0 = nx * ny
+    for j in range(ny):
+        seg[6, te0 + j] = 0.0
+    leg_forces(seg, vel, rho, f_leg)
+    fx = 0.0
+    fz = 0.0
+    my = 0.0
+    p_fluid = 0.0
+    for i in range(nx):
+        fz_sp[i] = 0.0
+        fz_st[i] = 0.0
+        fz_un[i] = 0.0
+    fz_sp[nx] = 0.0
+    for p in range(n_seg):
+        fx += f_leg[p, 0]
+        fz += f_leg[p, 2]
+        mx = 0.5 * (seg[0, p] + seg[3, p])
+        mz = 0.5 * (seg[2, p] + seg[5, p])
+        my += mz * f_leg[p, 0] - mx * f_leg[p, 2]
+        p_fluid -= f_leg[p, 0] * vmid_body[p, 0] + f_leg[p, 2] * vmid_body[p, 2]
+        fzb = f_leg[p, 0] * z0 + f_leg[p, 2] * z2
+        if p < n_span:
+            fz_sp[p // ny] += fzb
+        else:
+            fz_st[(p - n_span) // (ny + 1)] += fzb
+    # unsteady term rho A dmu/dt n at the panel centres (mu: mean of the two overlapping rings)
+    c0 = 1.5 / dt
+    for r in range(k_tot):
+        gdot[r] = c0 * gam[r] - (2.0 / dt) * g0[r] + (0.5 / dt) * g1[r]
+    for i in range(nx):
+        wl = 0.0
+        for d in range(n_dof):
+            wl += n_load[i, d] * v[d]
+        for j in range(ny):
+            r = i * ny + j
+            mu = 0.5 * gdot[r]
+            if i > 0:
+                mu += 0.5 * gdot[r - ny]
+            s = rho * areas[r] * mu
+            fux = s * load_normals[r, 0]
+            fuz = s * load_normals[r, 2]
+            fx += fux
+            fz += fuz
+            my += load_pts[r, 2] * fux - load_pts[r, 0] * fuz
+            vbx = theta_dot * load_pts[r, 2] + wl * z0
+            vbz = -theta_dot * load_pts[r, 0] + wl * z2
+            p_fluid -= fux * vbx + fuz * vbz
+            fz_un[i] += fux * z0 + fuz * z2
+    for d in range(n_dof):
+        acc = 0.0
+        for i in range(nx + 1):
+            acc += n_vert[i, d] * fz_sp[i]
+        for i in range(nx):
+            acc += 0.5 * (n_vert[i, d] + n_vert[i + 1, d]) * fz_st[i] + n_load[i, d] * fz_un[i]
+        gen[d] = acc
+    tot[0] = -fx
+    tot[1] = fz
+    tot[2] = my
+    tot[3] = p_fluid
+    tot[4] = -my * theta_dot
+
+
+@njit(**JIT_OPTIONS)
+def run_interval(  # noqa: C901 - numba kernel: the whole control interval in one call on purpose
+    theta, theta_dot, theta_ddot,               # (n_steps,) root pitch at the new levels
+    dt, speed, rho, core2, tol, max_iter,       # scalars of the step
+    x_vert, y_vert, x_col, y_mid, x_load, dx_panel, dy, n_stack, n_col, n_vert, n_load,  # stations
+    col_eval, col_src, col_sign, mid_eval, mid_src, mid_sign, ring_seg, ring_sign,       # symmetry
+    mass, c_tot, k_bend, k_geo, f_theta, bvec, has_circuit, theta_c, eta1, eta2, rot_inertia,  # beam
+    c_a, k_a,                                   # the linearised lattice's added damping, stiffness
+    coarsening, row_m, offset_m,                # far-wake coarsening
+    geometry_passes, refresh_far,               # lattices per step (1: at the predictor only); far
+                                                # wake re-evaluated on the last pass
+    extrapolation,                              # predictor v* = v^n + e (v^n - v^{n-1}); 0 or 1
+    q, v, a, v_prev, volt, g0, g1, lines, wgam, head_count,  # state, advanced in place
+    out, q_out, v_out,                          # (n_steps, N_OUT), (n_steps, n_dof) x 2
+):
+    """Advance ``len(theta)`` steps; returns (status, step index of a failure or -1)."""
+    nx = x_col.shape[0]
+    ny = y_mid.shape[0]
+    k_tot = nx * ny
+    n_dof = q.shape[0]
+    kh = col_eval.shape[0]
+    n_seg = (nx + 1) * ny + nx * (ny + 1)
+    ph = mid_eval.shape[0]
+    cap = lines.shape[0]
+    # work arrays (allocated once per call)
+    w = np.empty(n_stack.shape[0])
+    verts = np.empty((nx + 1, ny + 1, 3))
+    colloc = np.empty((k_tot, 3))
+    normals = np.empty((k_tot, 3))
+    areas = np.empty(k_tot)
+    load_pts = np.empty((k_tot, 3))
+    load_normals = np.empty((k_tot, 3))
+    r_cross = np.empty((k_tot, 3))
+    bn_theta = np.empty(k_tot)
+    bn_q = np.empty((k_tot, n_dof))
+    col_h = np.empty((kh, 3))
+    nrm_h = np.empty((kh, 3))
+    aic_rows = np.empty((kh, k_tot))
+    aic_h = np.empty((kh, kh))
+    piv = np.empty(kh, dtype=np.int64)
+    gamma0 = np.empty(kh)
+    zmat = np.empty((kh, n_dof))
+    rhs_tmp = np.empty(kh)
+    seg = np.empty((7, n_seg))
+    mids = np.empty((n_seg, 3))
+    mids_h = np.empty((ph, 3))
+    vb_full = np.empty((ph, 3, k_tot))
+    vb_half = np.empty((ph, 3, kh))
+    vw_col_h = np.empty((kh, 3))
+    vf_col_h = np.empty((kh, 3))
+    vf_mid_h = np.empty((ph, 3))
+    vw_mid_h = np.empty((ph, 3))
+    vw_col = np.empty((k_tot, 3))
+    vw_mid = np.empty((n_seg, 3))
+    near = np.empty((7, 2 * ny + 1))
+    far_buf = np.empty(7 * ((cap + 1) * ny + cap * (ny + 1)))
+    zeros_g = np.zeros((nx, ny))
+    starts = np.empty(cap + 3, dtype=np.int64)
+    gbar = np.empty((cap + 2, ny))
+    gam = np.empty(k_tot)
+    gdot = np.empty(k_tot)
+    gh = np.empty(kh)
+    vel = np.empty((n_seg, 3))
+    vmid_body = np.empty((n_seg, 3))
+    f_leg = np.empty((n_seg, 3))
+    wv = np.empty(nx + 1)
+    fz_sp = np.empty(nx + 1)
+    fz_st = np.empty(nx)
+    fz_un = np.empty(nx)
+    gen = np.empty(n_dof)
+    tot = np.empty(5)
+    smat = np.empty((n_dof, n_dof))
+    spiv = np.empty(n_dof, dtype=np.int64)
+    q_hat = np.empty(n_dof)
+    v_hat = np.empty(n_dof)
+    q_star = np.empty(n_dof)
+    q_it = np.empty(n_dof)
+    v_it = np.empty(n_dof)
+    q1 = np.empty(n_dof)
+    v1 = np.empty(n_dof)
+    a1 = np.empty(n_dof)
+    rhs0 = np.empty(n_dof)
+    f_prev = np.empty(n_dof)
+    g_prev = np.empty(n_dof)
+    f_k = np.empty(n_dof)
+    kq = np.empty(n_dof)
+    for step in range(theta.shape[0]):
+        th = theta[step]
+        thd = theta_dot[step]
+        thdd = theta_ddot[step]
+        cos_t = math.cos(th)
+        sin_t = math.sin(th)
+        z0 = sin_t  # z_B = R_y(theta) (0, 0, 1)
+        z2 = cos_t
+        # 1. predictor
+        for d in range(n_dof):
+            q_hat[d] = q[d] + dt * v[d] + 0.25 * dt * dt * a[d]
+            v_hat[d] = v[d] + 0.5 * dt * a[d]
+            # predictor from the (smooth) velocities: v* = v^n + e (v^n - v^{n-1}), q* = q^n +
+            # dt/2 (v^n + v*), the trapezoidal q-update; the trapezoidal rule's accelerations carry
+            # an undamped (-1)^n component and make a poor predictor
+            v_pred = v[d] + extrapolation * (v[d] - v_prev[d])
+            if extrapolation > 0.0:
+                q_star[d] = q[d] + 0.5 * dt * (v[d] + v_pred)
+                v_it[d] = v_pred
+            else:
+                q_star[d] = q_hat[d] + 0.25 * dt * dt * a[d]
+                v_it[d] = v_hat[d] + 0.5 * dt * a[d]
+            q_it[d] = q_star[d]
+        for gpass in range(geometry_passes):
+            if gpass > 0:  # rebuild the lattice at the converged iterate
+                for d in range(n_dof):
+                    q_star[d] = q1[d]
+            # 2. geometry at (theta, q*), influence matrix on the half span, LU
+            for r in range(n_stack.shape[0]):
+                acc = 0.0
+                for d in range(n_dof):
+                    acc += n_stack[r, d] * q_star[d]
+                w[r] = acc
+            lattice_geometry(cos_t, sin_t, x_vert, y_vert, x_col, y_mid, x_load, dx_panel, dy, w, n_col,
+                             verts, colloc, normals, areas, load_pts, load_normals, r_cross, bn_theta, bn_q)
+            _gather(colloc, col_eval, col_h)
+            _gather(normals, col_eval, nrm_h)
+            influence_matrix(verts, col_h, nrm_h, core2, aic_rows)
+            for p in range(kh):
+                for c in range(kh):
+                    aic_h[p, c] = 0.0
+                for r in range(k_tot):
+                    aic_h[p, col_src[r]] += aic_rows[p, r]
+            lu_factor(aic_h, piv)
+            # bound segments (geometry) and their midpoints; the bound induction per unit ring
+            lattice_segments(verts, zeros_g, seg)
+            for s in range(n_seg):
+                for d in range(3):
+                    mids[s, d] = 0.5 * (seg[d, s] + seg[3 + d, s])
+            _gather(mids, mid_eval, mids_h)
+            ring_induction_matrix(mids_h, seg, ring_seg, ring_sign, core2, vb_full)
+            for p in range(ph):
+                for d in range(3):
+                    for c in range(kh):
+                        vb_half[p, d, c] = 0.0
+                    for r in range(k_tot):
+                        vb_half[p, d, col_src[r]] += vb_full[p, d, r]
+            # wake velocity at the collocation points and the midpoints: the far wake once per
+            # step (at the predictor's lattice), the segments touching the trailing edge every pass
+            head = head_count[0]
+            count = head_count[1]
+            if gpass == 0 or (refresh_far and gpass == geometry_passes - 1):
+                for p in range(kh):
+                    for d in range(3):
+                        vf_col_h[p, d] = 0.0
+                for p in range(ph):
+                    for d in range(3):
+                        vf_mid_h[p, d] = 0.0
+                if count > 1:
+                    if coarsening > 0.0:
+                        ng = wake_group_starts(count, row_m, offset_m, coarsening, starts) - 1
+                        n_far = ng * ny + (ng - 1) * (ny + 1)
+                        fseg = far_buf[: 7 * n_far].reshape((7, n_far))
+                        coarse_wake_segments(lines, wgam, head, starts[: ng + 1], gbar[:ng], fseg)
+                    else:
+                        n_far = (count + 1) * ny + count * (ny + 1) - (2 * ny + 1)
+                        fseg = far_buf[: 7 * n_far].reshape((7, n_far))
+                        wake_segments(verts[nx], lines, wgam, head, count, near, fseg)
+                    induced_velocity(col_h, fseg, core2, vf_col_h)
+                    induced_velocity(mids_h, fseg, core2, vf_mid_h)
+            for p in range(kh):
+                for d in range(3):
+                    vw_col_h[p, d] = vf_col_h[p, d]
+            for p in range(ph):
+                for d in range(3):
+                    vw_mid_h[p, d] = vf_mid_h[p, d]
+            if count > 0:
+                near_wake_segments(verts[nx], lines, wgam, head, count, near)
+                induced_velocity(col_h, near, core2, vw_col_h)
+                induced_velocity(mids_h, near, core2, vw_mid_h)
+            vw_col[:, :] = 0.0
+            vw_mid[:, :] = 0.0
+            _mirror_add(vw_col_h, col_src, col_sign, vw_col)
+            _mirror_add(vw_mid_h, mid_src, mid_sign, vw_mid)
+            # 3. Gamma_half = gamma0 + Z q_t (no-penetration rhs, eq. of UVLMSolver.rhs, half rows)
+            for p in range(kh):
+                r = col_eval[p]
+                vn = vw_col[r, 0] * normals[r, 0] + vw_col[r, 1] * normals[r, 1]
+                vn += vw_col[r, 2] * normals[r, 2]
+                gamma0[p] = -speed * normals[r, 0] - vn + thd * bn_theta[r]
+            lu_solve(aic_h, piv, gamma0)
+            for d in range(n_dof):
+                for p in range(kh):
+                    rhs_tmp[p] = bn_q[col_eval[p], d]
+                lu_solve(aic_h, piv, rhs_tmp)
+                for p in range(kh):
+                    zmat[p, d] = rhs_tmp[p]
+            # 4. Newmark matrix S = M + dt/2 (C + C_a) + dt^2/4 (K(theta_t) + K_a), factored once
+            for i in range(n_dof):
+                kq[i] = 0.0
+                for j in range(n_dof):
+                    kk = k_bend[i, j] + thd * thd * k_geo[i, j] + k_a[i, j]
+                    smat[i, j] = mass[i, j] + 0.5 * dt * (c_tot[i, j] + c_a[i, j]) + 0.25 * dt * dt * kk
+                    kq[i] += k_a[i, j] * q_star[j]
+            if n_dof:
+                lu_factor(smat, spiv)
+            # the load-independent part of the Newmark right-hand side (eq. 41 with the circuit)
+            bv0 = 0.0
+            for d in range(n_dof):
+                bv0 += bvec[d] * v[d]
+            for i in range(n_dof):
+                acc = thdd * f_theta[i]
+                for j in range(n_dof):
+                    kk = k_bend[i, j] + thd * thd * k_geo[i, j] + k_a[i, j]
+                    acc -= (c_tot[i, j] + c_a[i, j]) * v_hat[j] + kk * q_hat[j]
+                if has_circuit:
+                    hist = theta_c * eta2 / eta1 * volt[0] - theta_c * theta_c / (2.0 * eta1) * bv0
+                    acc += hist * bvec[i]
+                rhs0[i] = acc + kq[i]
+            iters = 0
+            residual = math.inf
+            have_prev = False
+            for it in range(max_iter):
+                iters = it + 1
+                for p in range(kh):
+                    acc = gamma0[p]
+                    for d in range(n_dof):
+                        acc += zmat[p, d] * v_it[d]
+                    gh[p] = acc
+                _loads(gh, col_src, verts, seg, nx, ny, vb_half, mid_src, mid_sign, vw_mid, speed, rho, thd,
+                       v_it, n_vert, n_load, z0, z2, areas, load_pts, load_normals, g0, g1, dt, gam, gdot,
+                       vel, vmid_body, f_leg, wv, fz_sp, fz_st, fz_un, gen, tot)
+                if n_dof == 0:
+                    residual = 0.0
+                    break
+                for i in range(n_dof):
+                    acc = rhs0[i] + gen[i]
+                    for j in range(n_dof):
+                        acc += c_a[i, j] * v_it[j]
+                    a1[i] = acc
+                lu_solve(smat, spiv, a1)
+                num = 0.0
+                den = 0.0
+                for d in range(n_dof):
+                    q1[d] = q_hat[d] + 0.25 * dt * dt * a1[d]
+                    v1[d] = v_hat[d] + 0.5 * dt * a1[d]
+                    f_k[d] = q1[d] - q_it[d]
+                    num += f_k[d] * f_k[d]
+                    den += q1[d] * q1[d]
+                residual = math.sqrt(num) / max(math.sqrt(den), 1e-300)
+                if not math.isfinite(residual):
+                    break
+                if residual <= tol:
+                    break
+                # Anderson acceleration (depth 1) of the linearly converging iteration
+                alpha = 0.0
+                if have_prev:
+                    dd = 0.0
+                    df = 0.0
+                    for d in range(n_dof):
+                        e = f_k[d] - f_prev[d]
+                        dd += e * e
+                        df += e * f_k[d]
+                    if dd > 0.0:
+                        alpha = df / dd
+                for d in range(n_dof):
+                    qn = q1[d] - alpha * (q1[d] - g_prev[d]) if have_prev else q1[d]
+                    g_prev[d] = q1[d]
+                    f_prev[d] = f_k[d]
+                    q_it[d] = qn
+                    v_it[d] = v_hat[d] + (2.0 / dt) * (qn - q_hat[d])
+                have_prev = True
+        if not math.isfinite(residual) or not math.isfinite(tot[0]):
+            return STATUS_NONFINITE, step
+        if residual > tol:
+            return STATUS_CONVERGENCE, step
+        # 5. accept: circuit, root torque, wake, history
+        if n_dof:
+            bv1 = 0.0
+            for d in range(n_dof):
+                bv1 += bvec[d] * (v1[d] + v[d])
+            volt[0] = (-eta2 / eta1 * volt[0] + theta_c / (2.0 * eta1) * bv1) if has_circuit else 0.0
+            for d in range(n_dof):
+                v_prev[d] = v[d]
+                q[d] = q1[d]
+                v[d] = v1[d]
+                a[d] = a1[d]
+        # root torque: theta_tt (I0 - q K_G q) - 2 theta_t (q K_G v) - f_theta . a, minus the fluid M_y
+        qkq = 0.0
+        qkv = 0.0
+        fa = 0.0
+        for i in range(n_dof):
+            sq = 0.0
+            sv = 0.0
+            for j in range(n_dof):
+                sq += k_geo[i, j] * q[j]
+                sv += k_geo[i, j] * v[j]
+            qkq += q[i] * sq
+            qkv += q[i] * sv
+            fa += f_theta[i] * a[i]
+        torque = thdd * (rot_inertia - qkq) - 2.0 * thd * qkv - fa - tot[2]
+        # prescribed wake: every line moves U dt; the trailing leg line is shed
+        for m in range(count):
+            slot = (head - m + cap) % cap
+            for j in range(ny + 1):
+                lines[slot, j, 0] += speed * dt
+        head = (head + 1) % cap
+        for j in range(ny + 1):
+            lines[head, j, 0] = verts[nx, j, 0] + speed * dt
+            lines[head, j, 1] = verts[nx, j, 1]
+            lines[head, j, 2] = verts[nx, j, 2]
+        for j in range(ny):
+            wgam[head, j] = gam[(nx - 1) * ny + j]
+        count = min(count + 1, cap)
+        head_count[0] = head
+        head_count[1] = count
+        gmax = 0.0
+        for m in range(count):
+            slot = (head - m + cap) % cap
+            for j in range(ny):
+                gmax = max(gmax, abs(wgam[slot, j]))
+        for r in range(k_tot):
+            g1[r] = g0[r]
+            g0[r] = gam[r]
+        out[step, 0] = tot[0]
+        out[step, 1] = tot[1]
+        out[step, 2] = tot[4]
+        out[step, 3] = tot[3]
+        out[step, 4] = torque
+        out[step, 5] = volt[0]
+        out[step, 6] = iters
+        out[step, 7] = gmax
+        for d in range(n_dof):
+            q_out[step, d] = q[d]
+            v_out[step, d] = v[d]
+    return STATUS_OK, -1
+# fmt: on

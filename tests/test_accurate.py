@@ -1,0 +1,145 @@
+"""The accurate fidelity: the reference's nonlinear UVLM in one numba call per control interval
+(docs/accurate.md). The kernel is checked against the reference solver it ports (exactly, when it
+rebuilds the lattice at the converged iterate), and its one-lattice-per-step scheme against the
+medium fidelity, whose numerical settings it shares."""
+
+import math
+
+import numpy as np
+import pytest
+
+import piezotail_env as pt
+from piezotail_env.kinematics import HarmonicPitch
+from piezotail_env.solvers import ConvergenceError, Solver, SolverError, make_solver
+from piezotail_env.solvers.accurate import AccurateSolver
+from piezotail_env.solvers.reference import CoupledSolver
+
+FIELDS = ("thrust", "lateral_force", "input_power", "fluid_power", "root_torque", "voltage")
+
+
+def _pitch(cfg, k, amp_deg, n_steps, ramp_periods=1.0):
+    f = cfg.frequency_hz(k)
+    dt = pt.default_time_step(cfg, f)
+    t = np.arange(n_steps + 1) * dt
+    return f, dt, HarmonicPitch(math.radians(amp_deg), f, ramp_time_s=ramp_periods / f).evaluate(t)
+
+
+def _max_rel(a, b, name):
+    x, y = getattr(a, name), getattr(b, name)
+    return float(np.abs(x - y).max() / max(np.abs(y).max(), 1e-300))
+
+
+def test_rigid_plate_loads_equal_the_reference_to_round_off():
+    """No beam: the kernel's lattice, circulation, wake and loads are the reference's, step by step."""
+    cfg = pt.TailConfig(rigid=True)
+    _, dt, (th, thd, thdd) = _pitch(cfg, 4.0, 8.0, 60)
+    a = AccurateSolver(cfg, 2e4, dt, far_wake_coarsening=0.0)
+    r = CoupledSolver(cfg, 2e4, dt, fluid="uvlm")
+    a.reset(thdd[0])
+    r.reset(thdd[0])
+    ta, tr = a.advance(th[1:], thd[1:], thdd[1:]), r.advance(th[1:], thd[1:], thdd[1:])
+    for name in FIELDS[:5]:
+        assert _max_rel(ta, tr, name) < 1e-12, name
+    np.testing.assert_allclose(ta.max_wake_circulation, tr.max_wake_circulation, rtol=1e-12)
+
+
+def test_kernel_reproduces_the_strongly_coupled_reference_when_it_rebuilds_the_lattice():
+    """Unimorph, 8 deg, k = 4, 40 steps from rest; three lattices per step and a tight tolerance:
+    the kernel converges to the reference's coupled solution (measured 7e-6: the far wake is frozen at
+    another iterate than the reference's)."""
+    cfg = pt.TailConfig()
+    _, dt, (th, thd, thdd) = _pitch(cfg, 4.0, 8.0, 40)
+    a = AccurateSolver(cfg, 2e4, dt, far_wake_coarsening=0.0, tolerance=1e-10)
+    a.geometry_passes, a.refresh_far_wake = 3, True
+    r = CoupledSolver(cfg.replace(newton_tolerance=1e-10), 2e4, dt, fluid="uvlm")
+    a.reset(thdd[0])
+    r.reset(thdd[0])
+    ta, tr = a.advance(th[1:], thd[1:], thdd[1:]), r.advance(th[1:], thd[1:], thdd[1:])
+    for name in FIELDS:
+        assert _max_rel(ta, tr, name) < 3e-5, name
+    assert _max_rel(ta, tr, "q") < 3e-5
+
+
+def _last_cycle_means(solver, cfg, k, amp, cycles=5):
+    f = cfg.frequency_hz(k)
+    dt = pt.default_time_step(cfg, f)
+    n = int(round(cycles / (f * dt)))
+    th, thd, thdd = HarmonicPitch(math.radians(amp), f, ramp_time_s=2.0 / f).evaluate(np.arange(n + 1) * dt)
+    solver.reset(thdd[0])
+    tr = solver.advance(th[1:], thd[1:], thdd[1:])
+    last = slice(-int(round(1.0 / (f * dt))), None)
+    return np.array([tr.thrust[last].mean(), tr.input_power[last].mean(), np.ptp(tr.voltage[last]),
+                     np.ptp(tr.q[last, -2])]), tr  # fmt: skip
+
+
+@pytest.mark.parametrize("piezo,k", [(True, 6.0), (False, 4.0)])
+def test_one_lattice_per_step_agrees_with_the_medium_fidelity(piezo, k):
+    """Near the in-water resonances at 8 deg (where the linear model is off by 100-400 %): mean
+    thrust, input power, voltage and tip excursion of the last cycle within 1 % of the medium
+    fidelity (measured 0.02-0.2 %), with about two load evaluations per step."""
+    cfg = pt.TailConfig(piezo=piezo)
+    dt = pt.default_time_step(cfg, cfg.frequency_hz(k))
+    acc, tr = _last_cycle_means(make_solver("accurate", cfg, dt, 2e4), cfg, k, 8.0)
+    med, _ = _last_cycle_means(make_solver("medium", cfg, dt, 2e4), cfg, k, 8.0)
+    keep = [0, 1, 3] + ([2] if piezo else [])
+    np.testing.assert_allclose(acc[keep], med[keep], rtol=1e-2)
+    assert tr.newton_iterations.mean() < 2.5
+
+
+def test_an_acceleration_predictor_breaks_the_one_lattice_step():
+    """Why the lattice is built at a velocity-extrapolated predictor: the trapezoidal rule's
+    accelerations carry an undamped (-1)^n component, and a lattice frozen at the acceleration
+    predictor q_hat + dt^2/4 a^n puts it into the loads (mean thrust 22 % low at k = 6, measured)."""
+    cfg = pt.TailConfig()
+    dt = pt.default_time_step(cfg, cfg.frequency_hz(6.0))
+    good, _ = _last_cycle_means(AccurateSolver(cfg, 2e4, dt), cfg, 6.0, 8.0)
+    bad_solver = AccurateSolver(cfg, 2e4, dt)
+    bad_solver.extrapolation = 0.0
+    try:
+        bad, _ = _last_cycle_means(bad_solver, cfg, 6.0, 8.0)
+    except SolverError:
+        return  # it may also fail outright
+    assert abs(bad[0] - good[0]) > 0.1 * abs(good[0])
+
+
+def test_accurate_solver_implements_the_protocol_and_validates_its_options():
+    cfg = pt.TailConfig()
+    dt = pt.default_time_step(cfg, 6.0)
+    s = make_solver("accurate", cfg, dt, 2e4)
+    assert isinstance(s, Solver)
+    with pytest.raises(RuntimeError):
+        s.advance(np.zeros(1), np.zeros(1), np.zeros(1))
+    rec = s.reset(0.0)
+    assert len(rec) == 1 and rec.q.shape == (1, s.n_dof)
+    tr = s.advance(np.full(3, 0.01), np.full(3, 0.5), np.zeros(3))
+    assert len(tr) == 3 and s.state.t == pytest.approx(3 * dt)
+    gam, lines = s.wake_snapshot()
+    assert gam.shape == (3, cfg.n_spanwise) and lines.shape == (4, cfg.n_spanwise + 1, 3)
+    s.set_load_resistance(1e6)
+    assert s.load_resistance_ohm == 1e6
+    for kwargs, name in (({"far_wake_coarsening": 2.0}, "far_wake_coarsening"),
+                         ({"tolerance": 0.0}, "tolerance"),
+                         ({"uvlm_options": {"wake": "free"}}, "wake")):  # fmt: skip
+        with pytest.raises(ValueError, match=name):
+            AccurateSolver(cfg, 2e4, dt, **kwargs)
+    with pytest.raises(ValueError, match="fluid"):
+        make_solver("accurate", cfg, dt, 2e4, fluid="none")
+
+
+def test_iteration_cap_raises_the_reference_error_type():
+    cfg = pt.TailConfig(max_newton_iterations=1)
+    _, dt, (th, thd, thdd) = _pitch(cfg, 6.0, 8.0, 20)
+    s = AccurateSolver(cfg, 2e4, dt)
+    s.reset(thdd[0])
+    with pytest.raises(ConvergenceError):
+        s.advance(th[1:], thd[1:], thdd[1:])
+
+
+def test_env_runs_on_the_accurate_fidelity():
+    import gymnasium as gym
+
+    env = gym.make("PiezoTail-v0", fidelity="accurate", config={"n_chordwise": 4, "n_spanwise": 4,
+                   "n_elements": 4}, steps_per_cycle=16, spin_up_cycles=0.5)  # fmt: skip
+    env.reset(seed=0)
+    _, reward, term, _, info = env.step(env.action_space.sample())
+    assert not term and math.isfinite(reward) and not info["solver_failed"]
