@@ -13,6 +13,7 @@ from pathlib import Path
 from piezotail_env._version import __version__
 from piezotail_env.config import TailConfig
 from piezotail_env.simulate import MAX_FREQUENCY_HZ, simulate
+from piezotail_env.solvers.base import SolverError
 from piezotail_env.solvers.registry import FIDELITIES, FLUID_MODELS, WAKE_MODELS, fidelity_info
 
 __all__ = ["main", "build_parser"]
@@ -200,7 +201,7 @@ def _print_table(rows: dict[str, float]) -> None:
         print(f"  {k:<{width}}  {v:.6g}")
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None) -> int:  # noqa: C901 - one branch per subcommand
     args = build_parser().parse_args(argv)
     try:
         cfg = _config(args) if hasattr(args, "bare") else TailConfig()
@@ -285,6 +286,9 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"piezotail: error: {exc}", file=sys.stderr)
         return 2
+    except SolverError as exc:
+        print(f"piezotail: the solver failed: {exc}", file=sys.stderr)
+        return 1
     return 0
 
 

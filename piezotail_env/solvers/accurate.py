@@ -22,7 +22,7 @@ from piezotail_env.fluid.linear.operators import FastOperators, build_operators
 from piezotail_env.fluid.uvlm.lattice import lattice_mirrors
 from piezotail_env.fluid.uvlm.solver import UVLMSolver
 from piezotail_env.solvers.accurate_kernel import N_OUT, STATUS_CONVERGENCE, STATUS_OK, run_interval
-from piezotail_env.solvers.base import ConvergenceError, DivergenceError, Trajectory
+from piezotail_env.solvers.base import ConvergenceError, DivergenceError, Trajectory, check_physical
 from piezotail_env.structure.beam import build_beam
 from piezotail_env.structure.newmark import BeamState, NewmarkIntegrator
 
@@ -183,6 +183,8 @@ class AccurateSolver:
             if status == STATUS_CONVERGENCE:
                 raise ConvergenceError(self.step_index, t_bad, s, math.nan)
             raise DivergenceError(self.step_index, t_bad, "non-finite state or load")
+        scale = cfg.freestream_speed_m_s + cfg.chord_m * float(np.abs(theta_dot).max(initial=0.0))
+        check_physical(q_hist, v_hist, out, cfg.chord_m, scale, self.step_index + 1, s.t, self.dt)
         self.step_index += n_steps
         self.state = BeamState(s.t + n_steps * self.dt, q, v, a, float(volt[0]))
         return Trajectory(

@@ -25,7 +25,26 @@ from piezotail_env.config import TailConfig
 if TYPE_CHECKING:
     from piezotail_env.structure.newmark import BeamState
 
-__all__ = ["ConvergenceError", "DivergenceError", "Solver", "SolverError", "Trajectory"]
+__all__ = [
+    "MAX_DEFLECTION_CHORDS",
+    "MAX_RATE_FACTOR",
+    "ConvergenceError",
+    "DivergenceError",
+    "Solver",
+    "SolverError",
+    "Trajectory",
+    "check_physical",
+]
+
+#: A beam deflection beyond this many chords is outside every model here (a small-deflection beam
+#: under a lattice on the plate): the solvers treat it as divergence. The paper's tail reaches 0.7
+#: chords at most on the linear model (12 deg, 8 Hz, its overstated resonance), 0.25 on the
+#: nonlinear ones.
+MAX_DEFLECTION_CHORDS = 1.0
+#: A deflection rate beyond this multiple of U_inf + c max|theta_t| is a blow-up: the rigid tail's
+#: trailing edge moves at c |theta_t|, and the flexible tail amplifies its excursion 1.5-1.8x on the
+#: nonlinear models (A/A_inf), up to 4x on the linear one near its overstated resonance.
+MAX_RATE_FACTOR = 8.0
 
 
 class SolverError(RuntimeError):
@@ -70,6 +89,38 @@ class DivergenceError(SolverError):
             f"solver diverged at step {step_index} (t = {time_s:.6g} s): {reason}", step_index, time_s
         )
         self.reason = reason
+
+
+def check_physical(
+    q: np.ndarray,
+    v: np.ndarray,
+    records: np.ndarray,
+    chord_m: float,
+    speed_scale_m_s: float,
+    first_step: int,
+    t0: float,
+    dt: float,
+) -> None:
+    """Raise :class:`DivergenceError` at the first of the rows (steps ``first_step``,
+    ``first_step + 1``, ... at t0 + dt, t0 + 2 dt, ...) whose beam DOFs ``q``, rates ``v``
+    (n, n_dof) or load ``records`` (n, m) are non-finite, whose deflection exceeds
+    :data:`MAX_DEFLECTION_CHORDS` chords, or whose deflection rate exceeds
+    :data:`MAX_RATE_FACTOR` times ``speed_scale_m_s`` (U_inf + c max|theta_t| of the interval)."""
+    finite = np.isfinite(q).all(axis=1) & np.isfinite(v).all(axis=1) & np.isfinite(records).all(axis=1)
+    defl = np.abs(q[:, ::2]).max(axis=1) if q.shape[1] else np.zeros(q.shape[0])
+    rate = np.abs(v[:, ::2]).max(axis=1) if v.shape[1] else np.zeros(v.shape[0])
+    bad = ~finite | (defl > MAX_DEFLECTION_CHORDS * chord_m) | (rate > MAX_RATE_FACTOR * speed_scale_m_s)
+    if bad.any():
+        i = int(np.argmax(bad))
+        if not finite[i]:
+            reason = "non-finite state or load"
+        else:
+            reason = (
+                f"deflection {defl[i] / chord_m:.3g} chords, deflection rate {rate[i]:.3g} m/s "
+                f"({rate[i] / speed_scale_m_s:.3g} x U + c |theta_t|): the tail is unstable (bounds "
+                f"{MAX_DEFLECTION_CHORDS:g} chords, {MAX_RATE_FACTOR:g} x)"
+            )
+        raise DivergenceError(first_step + i, t0 + (i + 1) * dt, reason)
 
 
 @dataclass

@@ -19,7 +19,7 @@ import numpy as np
 
 from piezotail_env.config import TailConfig
 from piezotail_env.fluid.linear.operators import DEFAULT_WAKE_LUMPING, FastOperators, build_operators
-from piezotail_env.solvers.base import DivergenceError, Trajectory
+from piezotail_env.solvers.base import Trajectory, check_physical
 from piezotail_env.solvers.fast_kernel import N_OUT, run_interval
 from piezotail_env.structure.beam import build_beam
 from piezotail_env.structure.newmark import BeamState, NewmarkIntegrator
@@ -157,10 +157,9 @@ class FastCoupledSolver:
         self.last_circulation = g0.copy()
         self.step_index += n_steps
         self.state = BeamState(s.t + n_steps * self.dt, q, v, a, float(volt[0]))
-        if not (np.all(np.isfinite(out)) and np.all(np.isfinite(q_hist))):
-            bad = int(np.argmax(~(np.isfinite(out).all(axis=1) & np.isfinite(q_hist).all(axis=1))))
-            raise DivergenceError(self.step_index - n_steps + bad + 1, s.t + (bad + 1) * self.dt,
-                                  "non-finite state or load")  # fmt: skip
+        cfg = self.config
+        scale = cfg.freestream_speed_m_s + cfg.chord_m * float(np.abs(theta_dot).max(initial=0.0))
+        check_physical(q_hist, v_hist, out, cfg.chord_m, scale, self.step_index - n_steps + 1, s.t, self.dt)
         return Trajectory(
             q=q_hist, v=v_hist, voltage=out[:, 5], root_torque=out[:, 4], thrust=out[:, 0],
             lateral_force=out[:, 1], input_power=out[:, 2], fluid_power=out[:, 3],

@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from piezotail_env.config import TailConfig
-from piezotail_env.solvers.base import ConvergenceError, DivergenceError, Trajectory
+from piezotail_env.solvers.base import ConvergenceError, DivergenceError, Trajectory, check_physical
 from piezotail_env.structure.beam import build_beam
 from piezotail_env.structure.newmark import BeamState, NewmarkIntegrator
 
@@ -154,11 +154,18 @@ class CoupledSolver:
         """``len(theta)`` coupled steps (:meth:`step`), recorded (see the protocol)."""
         n = len(theta)
         out = Trajectory.empty(n, self.beam.n_dof)
+        # the speed scale of the divergence check: U + c max|theta_t| over the interval
+        scale = self.config.freestream_speed_m_s + self.config.chord_m * float(
+            np.abs(np.asarray(theta_dot, dtype=np.float64)).max(initial=0.0)
+        )
         for i in range(n):
             rec = self.step(float(theta[i]), float(theta_dot[i]), float(theta_ddot[i]))
             s = rec.state
             if not (np.all(np.isfinite(s.q)) and math.isfinite(s.voltage) and math.isfinite(rec.thrust_n)):
                 raise DivergenceError(self.step_index, s.t, "non-finite state or load")
+            if s.q.size:
+                check_physical(s.q[None], s.v[None], np.zeros((1, 1)), self.config.chord_m, scale,
+                               self.step_index, s.t - self.dt, self.dt)  # fmt: skip
             out.q[i], out.v[i], out.voltage[i] = s.q, s.v, s.voltage
             out.root_torque[i] = rec.root_torque_n_m
             out.thrust[i] = rec.thrust_n
