@@ -156,7 +156,8 @@ class PiezoTailEnv(gym.Env):
         failure_penalty: float = 10.0,
         render_mode: str | None = None,
     ) -> None:
-        fidelity_info(fidelity)  # ValueError naming the choices
+        #: every cycle gets steps_per_cycle steps where the fidelity can vary its step
+        self._variable_dt = fidelity_info(fidelity).variable_time_step
         if not isinstance(task, (str, Task)):
             raise ValueError(f"task must be one of {TASKS} or a Task, got {task!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -285,7 +286,8 @@ class PiezoTailEnv(gym.Env):
         dt = 1.0 / (self.frequency_range_hz[1] * self.steps_per_cycle)
         key = (config, dt)
         if self._solver is None or self._solver_key != key:
-            self._solver = make_solver(self.fidelity, config, dt, 1e4, fluid="uvlm")
+            options = {"min_time_step": dt} if self._variable_dt else {}
+            self._solver = make_solver(self.fidelity, config, dt, 1e4, fluid="uvlm", **options)
             self._solver_key = key
         return self._solver
 
@@ -376,7 +378,12 @@ class PiezoTailEnv(gym.Env):
         solver, ctrl = self._solver, self._ctrl
         dt = solver.dt
         t_end = ctrl.time_to_phase(self._t, float(ctrl.phase(self._t)) + 2.0 * math.pi * cycles)
-        n = max(1, int(round((t_end - self._t) / dt)))
+        if self._variable_dt:  # steps_per_cycle steps in every cycle, whatever its frequency
+            n = max(1, int(round(cycles * self.steps_per_cycle)))
+            dt = (t_end - self._t) / n
+            solver.set_time_step(dt)  # type: ignore[attr-defined]
+        else:
+            n = max(1, int(round((t_end - self._t) / dt)))
         t = self._t + dt * np.arange(1, n + 1)
         th, thd, thdd = ctrl.evaluate(t)
         theta_start = float(ctrl.evaluate(self._t)[0])

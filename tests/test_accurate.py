@@ -143,3 +143,45 @@ def test_env_runs_on_the_accurate_fidelity():
     env.reset(seed=0)
     _, reward, term, _, info = env.step(env.action_space.sample())
     assert not term and math.isfinite(reward) and not info["solver_failed"]
+
+
+def test_variable_time_step_keeps_the_cycle_means():
+    """Blocks of 48 and 96 steps per period (variable-step BDF2, the shed line at shed_offset U dt
+    of each step, the wake's rows for its length) end within 2 % of a constant 64 steps per
+    period (measured 1.1 % on thrust, 0.5 % on input power and voltage)."""
+    cfg = pt.TailConfig()
+    f = cfg.frequency_hz(6.0)
+    period = 1.0 / f
+    motion = HarmonicPitch(math.radians(8.0), f, ramp_time_s=2.0 * period)
+
+    def run(blocks):
+        s = AccurateSolver(cfg, 2e4, period / blocks[0][0], min_time_step=period / max(n for n, _ in blocks))
+        s.reset(0.0)
+        t = 0.0
+        for n, cycles in blocks:
+            s.set_time_step(period / n)
+            times = t + np.arange(1, n * cycles + 1) * (period / n)
+            tr = s.advance(*motion.evaluate(times))
+            t = times[-1]
+        last = slice(-blocks[-1][0], None)
+        return np.array([tr.thrust[last].mean(), tr.input_power[last].mean(), np.ptp(tr.voltage[last])])
+
+    steady = run([(64, 8)])
+    mixed = run([(48, 1), (96, 1), (48, 1), (96, 1), (64, 2), (48, 1), (64, 1)])
+    np.testing.assert_allclose(mixed, steady, rtol=2e-2)
+    s = AccurateSolver(cfg, 2e4, 1e-3, min_time_step=5e-4)
+    with pytest.raises(ValueError, match="min_time_step"):
+        s.set_time_step(1e-4)
+
+
+def test_env_gives_every_cycle_the_same_number_of_steps_on_the_accurate_fidelity():
+    from piezotail_env.env import PiezoTailEnv
+
+    env = PiezoTailEnv(fidelity="accurate", config={"n_chordwise": 4, "n_spanwise": 4, "n_elements": 4},
+                       steps_per_cycle=16, spin_up_cycles=1.0)  # fmt: skip
+    env.reset(seed=0, options={"initial_action": np.array([0.0, -1.0, 0.0])})  # 2 Hz
+    assert env.solver.dt == pytest.approx(1.0 / (2.0 * 16), rel=1e-9)
+    env.step(np.array([0.0, 1.0, 0.0], dtype=np.float32))  # 13 Hz, reached over half a cycle
+    assert 1.0 / (13.0 * 16) < env.solver.dt < 1.0 / (2.0 * 16)
+    env.step(np.array([0.0, 1.0, 0.0], dtype=np.float32))
+    assert env.solver.dt == pytest.approx(1.0 / (13.0 * 16), rel=1e-6)

@@ -19,7 +19,7 @@ import numpy as np
 
 from piezotail_env.config import TailConfig
 from piezotail_env.fluid.linear.operators import FastOperators, build_operators
-from piezotail_env.fluid.uvlm.lattice import lattice_mirrors
+from piezotail_env.fluid.uvlm.lattice import build_stations, lattice_mirrors
 from piezotail_env.fluid.uvlm.solver import UVLMSolver
 from piezotail_env.solvers.accurate_kernel import N_OUT, STATUS_CONVERGENCE, STATUS_OK, run_interval
 from piezotail_env.solvers.base import ConvergenceError, DivergenceError, Trajectory, check_physical
@@ -54,6 +54,8 @@ class AccurateSolver:
         (``wake_length_chords``, ``core_radius``, ``shed_offset``, ``tip_inset``).
     :param operators: the linearised lattice of (config, dt) (its added damping and stiffness
         are the iteration's Jacobian); built (or loaded from ``cache_dir``) when None.
+    :param min_time_step: the smallest step :meth:`set_time_step` will be given (s), default dt;
+        the wake buffer is sized for it.
     """
 
     def __init__(
@@ -66,6 +68,7 @@ class AccurateSolver:
         uvlm_options: dict[str, Any] | None = None,
         operators: FastOperators | None = None,
         cache_dir: str | None = None,
+        min_time_step: float | None = None,
     ) -> None:
         if not isinstance(config, TailConfig):
             raise ValueError(f"config must be a TailConfig, got {type(config).__name__}")
@@ -78,12 +81,8 @@ class AccurateSolver:
             if key not in ("wake_length_chords", "core_radius", "shed_offset", "tip_inset"):
                 raise ValueError(f"the accurate fidelity does not take uvlm option {key!r}")
         self.config = config
-        self.dt = float(dt)
         self.beam = build_beam(config)
-        uv = UVLMSolver(config, self.dt, **opts)
-        self._uv = uv
-        st = uv.stations
-        self.stations = st
+        self._opts = opts
         self.far_wake_coarsening = float(far_wake_coarsening)
         self.tolerance = float(tolerance)
         self.max_iterations = int(config.max_newton_iterations)
@@ -91,17 +90,58 @@ class AccurateSolver:
         self.geometry_passes = 1
         #: with geometry_passes > 1: re-evaluate the far wake on the last lattice (as the reference)
         self.refresh_far_wake = False
-        #: predictor of the new acceleration: a^n + e (a^n - a^{n-1}) (docs/accurate.md)
+        #: predictor of the new velocity: v* = v^n + e (v^n - v^{n-1}); 0 = Newmark's a* = a^n
         self.extrapolation = 1.0
+        dt = float(dt)
+        if not (dt > 0.0 and math.isfinite(dt)):
+            raise ValueError(f"dt must be a positive finite time step (s), got {dt!r}")
+        dt_min = dt if min_time_step is None else float(min_time_step)
+        if not (0.0 < dt_min <= dt):
+            raise ValueError(f"min_time_step must be in (0, dt = {dt:g}] s, got {min_time_step!r}")
+        self.min_time_step = dt_min
+        uv = UVLMSolver(config, dt_min, **opts)  # the wake buffer holds the wake at the smallest step
+        self._uv = uv
+        self._wake_length_m = uv.wake_length_chords * config.chord_m
+        self._core2 = uv.core_radius_squared
+        self._shed_offset = uv.shed_offset
+        self._tip_inset = uv.tip_inset
         if operators is None:
-            operators = build_operators(config, self.dt, opts, cache_dir=cache_dir)
-        n = self.beam.n_dof
-        self._c_a = np.ascontiguousarray(-operators.p_gen @ operators.z_v) if n else np.zeros((0, 0))
-        self._k_a = np.ascontiguousarray(-operators.p_gen @ operators.z_q) if n else np.zeros((0, 0))
-        col, mid = lattice_mirrors(st.nx, st.ny)
+            operators = build_operators(config, dt, opts, cache_dir=cache_dir)
+        self._jacobian_parts(operators)
+        col, mid = lattice_mirrors(config.n_chordwise, config.n_spanwise)
         self._col = _mirror_tables(col)
         self._mid = _mirror_tables(mid)
-        self._ring_seg, self._ring_sign = uv_ring_incidence(st.nx, st.ny)
+        self._ring_seg, self._ring_sign = uv_ring_incidence(config.n_chordwise, config.n_spanwise)
+        self.state: BeamState | None = None
+        self.step_index = 0
+        self._load_resistance = 1.0
+        self.dt = dt
+        self._dt_prev = dt
+        self._configure(dt, load_resistance_ohm)
+
+    def _jacobian_parts(self, ops: FastOperators) -> None:
+        """The linear lattice's generalized force per unit Gamma^{n+1}, split into its quasi-steady
+        part and its BDF2 part (proportional to 1/dt), and Gamma per unit q and q_t (dt-free)."""
+        n = self.beam.n_dof
+        if not n:
+            self._p_qs = self._p_u_dt = np.zeros((0, ops.n_panels))
+            self._z_q = self._z_v = np.zeros((ops.n_panels, 0))
+            return
+        ny = ops.ny
+        n_leg = np.repeat(ops.n_span, ny, axis=0)
+        n_ld = np.repeat(ops.n_load, ny, axis=0)
+        self._p_qs = n_leg.T @ ops.fz_leg
+        self._p_u_dt = 3.0 * (n_ld.T @ ops.fz_uns) * ops.dt
+        self._z_q, self._z_v = ops.z_q, ops.z_v
+
+    def _configure(self, dt: float, load_resistance_ohm: float) -> None:
+        """Everything that depends on the time step: the shed line at shed_offset U dt behind the
+        trailing edge (the stations), the circuit recursion, the Jacobian's BDF2 part, the wake's
+        row count for its length."""
+        cfg = self.config
+        speed = cfg.freestream_speed_m_s
+        st = build_stations(cfg, self._shed_offset * speed * dt, self._tip_inset, True)
+        self.stations = st
         self._offset = float(st.x_vert[st.nx] - st.x_col[st.nx - 1])
         self._stn = tuple(
             np.ascontiguousarray(a, dtype=np.float64)
@@ -110,9 +150,27 @@ class AccurateSolver:
         self._interp = tuple(
             np.ascontiguousarray(a, dtype=np.float64) for a in (st.n_stack, st.n_col, st.n_vert, st.n_load)
         )
-        self.state: BeamState | None = None
-        self.step_index = 0
+        self._max_rows = min(
+            self._uv.wake_capacity, max(1, math.ceil(self._wake_length_m / (speed * dt) - 1e-9))
+        )
+        if self.beam.n_dof:
+            p_gen = self._p_qs + self._p_u_dt / dt
+            self._c_a = np.ascontiguousarray(-p_gen @ self._z_v)
+            self._k_a = np.ascontiguousarray(-p_gen @ self._z_q)
+        else:
+            self._c_a = self._k_a = np.zeros((0, 0))
+        self.dt = dt
         self.set_load_resistance(load_resistance_ohm)
+
+    def set_time_step(self, dt: float) -> None:
+        """Use the time step dt (s, >= min_time_step: the wake buffer is sized for it) from the next
+        step on. The circulation rate continues with the variable-step BDF2; the stored wake keeps
+        its rows (the newest ones cover the wake length at the new step)."""
+        dt = float(dt)
+        if not (math.isfinite(dt) and dt >= self.min_time_step * (1.0 - 1e-12)):
+            raise ValueError(f"dt must be >= min_time_step = {self.min_time_step:g} s, got {dt!r}")
+        if dt != self.dt:
+            self._configure(dt, self.load_resistance_ohm)
 
     @property
     def n_dof(self) -> int:
@@ -125,6 +183,7 @@ class AccurateSolver:
     def set_load_resistance(self, load_resistance_ohm: float) -> None:
         """Change R for the following steps (the circuit recursion's eta_1, eta_2, eq. 37)."""
         self.integrator = NewmarkIntegrator(self.beam, load_resistance_ohm, self.dt)
+        self._load_resistance = float(load_resistance_ohm)
         b = self.beam
         self._c_tot = np.ascontiguousarray(b.damping + self.integrator.electric_damping)
 
@@ -132,6 +191,7 @@ class AccurateSolver:
         """Tail at rest and undeformed, fluid at rest (no wake), V = 0, at t = 0."""
         uv = self._uv
         self.state = self.integrator.initial_state(theta_ddot0)
+        self._dt_prev = self.dt
         self.step_index = 0
         self._v_prev = self.state.v.copy()
         k = uv.n_panels
@@ -160,10 +220,11 @@ class AccurateSolver:
         out = np.zeros((n_steps, N_OUT))
         q_hist = np.zeros((n_steps, nd))
         v_hist = np.zeros((n_steps, nd))
-        b, integ, cfg, uv = self.beam, self.integrator, self.config, self._uv
+        b, integ, cfg = self.beam, self.integrator, self.config
         status, bad = run_interval(  # type: ignore[call-arg]  # numba.Dispatcher stub: fixed arity
             theta, theta_dot, theta_ddot,
-            self.dt, cfg.freestream_speed_m_s, cfg.fluid_density, uv.core_radius_squared, self.tolerance,
+            self.dt, self._dt_prev, self._max_rows,
+            cfg.freestream_speed_m_s, cfg.fluid_density, self._core2, self.tolerance,
             self.max_iterations,
             *self._stn[:6], float(self.stations.dy), *self._interp[:2], self._interp[2], self._interp[3],
             *self._col, *self._mid, self._ring_seg, self._ring_sign,
@@ -185,6 +246,7 @@ class AccurateSolver:
             raise DivergenceError(self.step_index, t_bad, "non-finite state or load")
         scale = cfg.freestream_speed_m_s + cfg.chord_m * float(np.abs(theta_dot).max(initial=0.0))
         check_physical(q_hist, v_hist, out, cfg.chord_m, scale, self.step_index + 1, s.t, self.dt)
+        self._dt_prev = self.dt
         self.step_index += n_steps
         self.state = BeamState(s.t + n_steps * self.dt, q, v, a, float(volt[0]))
         return Trajectory(

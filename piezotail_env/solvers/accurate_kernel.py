@@ -152,7 +152,7 @@ def _gather(points, idx, out):
 @njit(**JIT_OPTIONS)
 def _loads(  # noqa: C901 - numba kernel: one flat pass over the lattice's legs and panels
     gh, col_src, verts, seg, nx, ny, vb_half, mid_src, mid_sign, v_wake_mid, speed, rho,
-    theta_dot, v, n_vert, n_load, z0, z2, areas, load_pts, load_normals, g0, g1, dt,
+    theta_dot, v, n_vert, n_load, z0, z2, areas, load_pts, load_normals, g0, g1, c0, c1, c2,
     gam, gdot, vel, vmid_body, f_leg, wv, fz_sp, fz_st, fz_un, gen, tot,
 ):
     """Loads of the deflected lattice for the half-span circulation ``gh`` and beam velocity ``v``
@@ -233,10 +233,10 @@ def _loads(  # noqa: C901 - numba kernel: one flat pass over the lattice's legs 
             fz_sp[p // ny] += fzb
         else:
             fz_st[(p - n_span) // (ny + 1)] += fzb
-    # unsteady term rho A dmu/dt n at the panel centres (mu: mean of the two overlapping rings)
-    c0 = 1.5 / dt
+    # unsteady term rho A dmu/dt n at the panel centres (mu: mean of the two overlapping rings);
+    # dGamma/dt by BDF2 (variable step: c0, c1, c2 of the new, last and previous levels)
     for r in range(k_tot):
-        gdot[r] = c0 * gam[r] - (2.0 / dt) * g0[r] + (0.5 / dt) * g1[r]
+        gdot[r] = c0 * gam[r] + c1 * g0[r] + c2 * g1[r]
     for i in range(nx):
         wl = 0.0
         for d in range(n_dof):
@@ -273,7 +273,8 @@ def _loads(  # noqa: C901 - numba kernel: one flat pass over the lattice's legs 
 @njit(**JIT_OPTIONS)
 def run_interval(  # noqa: C901 - numba kernel: the whole control interval in one call on purpose
     theta, theta_dot, theta_ddot,               # (n_steps,) root pitch at the new levels
-    dt, speed, rho, core2, tol, max_iter,       # scalars of the step
+    dt, dt_prev, max_rows,                      # step, the step before the first, wake rows kept
+    speed, rho, core2, tol, max_iter,           # scalars of the step
     x_vert, y_vert, x_col, y_mid, x_load, dx_panel, dy, n_stack, n_col, n_vert, n_load,  # stations
     col_eval, col_src, col_sign, mid_eval, mid_src, mid_sign, ring_seg, ring_sign,       # symmetry
     mass, c_tot, k_bend, k_geo, f_theta, bvec, has_circuit, theta_c, eta1, eta2, rot_inertia,  # beam
@@ -357,6 +358,11 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
     f_k = np.empty(n_dof)
     kq = np.empty(n_dof)
     for step in range(theta.shape[0]):
+        # BDF2 coefficients for the steps h0 (previous) and dt (this one), omega = dt / h0
+        om = dt / (dt_prev if step == 0 else dt)
+        c0 = (1.0 + 2.0 * om) / ((1.0 + om) * dt)
+        c1 = -(1.0 + om) / dt
+        c2 = om * om / ((1.0 + om) * dt)
         th = theta[step]
         thd = theta_dot[step]
         thdd = theta_ddot[step]
@@ -496,8 +502,8 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
                         acc += zmat[p, d] * v_it[d]
                     gh[p] = acc
                 _loads(gh, col_src, verts, seg, nx, ny, vb_half, mid_src, mid_sign, vw_mid, speed, rho, thd,
-                       v_it, n_vert, n_load, z0, z2, areas, load_pts, load_normals, g0, g1, dt, gam, gdot,
-                       vel, vmid_body, f_leg, wv, fz_sp, fz_st, fz_un, gen, tot)
+                       v_it, n_vert, n_load, z0, z2, areas, load_pts, load_normals, g0, g1, c0, c1, c2,
+                       gam, gdot, vel, vmid_body, f_leg, wv, fz_sp, fz_st, fz_un, gen, tot)
                 if n_dof == 0:
                     residual = 0.0
                     break
@@ -579,7 +585,7 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
             lines[head, j, 2] = verts[nx, j, 2]
         for j in range(ny):
             wgam[head, j] = gam[(nx - 1) * ny + j]
-        count = min(count + 1, cap)
+        count = min(count + 1, max_rows)
         head_count[0] = head
         head_count[1] = count
         gmax = 0.0

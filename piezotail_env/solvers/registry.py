@@ -38,6 +38,8 @@ class Fidelity:
     :ivar summary: one line for ``--help`` texts and docs.
     :ivar build: ``build(config, dt, load_resistance_ohm, fluid=, wake=, **options) -> Solver``.
     :ivar fluids: the ``fluid`` models it supports. :ivar wakes: the ``wake`` models it supports.
+    :ivar variable_time_step: its solvers have ``set_time_step(dt)`` and take ``min_time_step=``
+        (so a driver may give every flapping cycle the same number of steps).
     """
 
     name: str
@@ -45,6 +47,7 @@ class Fidelity:
     build: Callable[..., Solver]
     fluids: tuple[str, ...]
     wakes: tuple[str, ...]
+    variable_time_step: bool = False
 
 
 _REGISTRY: dict[str, Fidelity] = {}
@@ -136,7 +139,7 @@ register(Fidelity(
     "the reference's nonlinear UVLM (displaced wake, deflected lattice) with one lattice per step at a "
     "velocity-extrapolated predictor, the interval in one numba call: within ~1 % of medium, 4-5x faster "
     "(docs/accurate.md)",
-    _accurate, ("uvlm",), ("prescribed",),
+    _accurate, ("uvlm",), ("prescribed",), variable_time_step=True,
 ))  # fmt: skip
 
 #: The registered fidelities, in registration order.
