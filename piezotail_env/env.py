@@ -116,11 +116,15 @@ class PiezoTailEnv(gym.Env):
     ``task`` ("tradeoff"), ``fidelity`` ("fast": the linearised frozen-wake UVLM, ~500 env steps/s
     per core, exact to first order but overstating the in-water resonance at large amplitude, see
     docs/fast.md; "medium": the nonlinear UVLM with a coarsened far wake and a looser Newton
-    tolerance, within ~1-2 % of the reference, 2.5-7x faster than it, docs/medium.md; "reference":
-    the nonlinear UVLM, about one env step per second), ``config`` (a
-    TailConfig or a dict of
+    tolerance, within ~1-2 % of the reference, 2.5-7x faster than it, docs/medium.md; "accurate":
+    the same nonlinear model with one lattice per step in one numba call per interval, ~40 env
+    steps/s per core, within the accuracy targets of the reference at its time step,
+    docs/accurate.md; "reference": the nonlinear UVLM, about one env step per second; the names
+    come from ``piezotail_env.solvers.FIDELITIES``), ``config`` (a TailConfig or a dict of
     TailConfig fields), ``cycles_per_step`` (1.0), ``transition_cycles`` (0.5), ``spin_up_cycles``
-    (2.0), ``steps_per_cycle`` (48: solver steps per cycle at the highest frequency), the action
+    (2.0), ``steps_per_cycle`` (48: solver steps per flapping cycle on a fidelity with a variable
+    time step, e.g. "accurate"; on the others, per cycle at the highest frequency, a fixed step), the
+    action
     ranges above, ``thrust_weight`` (1.0), ``harvest_weight`` (1.0), ``effort_weight`` (0.2),
     ``tracking_weight`` (4.0), ``thrust_demand_range`` ((0.1, 0.8), thrust coefficients),
     ``demand_segment_steps`` ((6, 16)), ``flow_speed_range`` (None = the config's U_inf),
@@ -128,7 +132,9 @@ class PiezoTailEnv(gym.Env):
 
     ## Version History
     * v0: first version; ``fidelity="fast"`` is the default (the reference UVLM with
-      ``fidelity="reference"``).
+      ``fidelity="reference"``); ``fidelity="accurate"`` added, on which every cycle has
+      ``steps_per_cycle`` steps. Amplitude observations (6, 10, 11) include the step's start
+      sample with a parabolic peak refinement (``piezotail_env.diagnostics``).
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 4}
