@@ -2,7 +2,8 @@
 
 ``python benchmarks/bench_accurate.py accuracy --out acc.csv [--grid a|b|all] [--workers 2]``
     runs the reference (prescribed wake, its default dt; 8 cycles, 2 ramp, last 2 averaged) and the
-    accurate fidelity at the reference's dt and at the environment's step (48 per cycle) over
+    accurate fidelity at the reference's dt and at the environment's step (48 per cycle, or
+    ``--env-steps``) over
     (a) the agreement matrix (bare and unimorph, k in {2, 4, 6, 8, 11}, R in {1e3, 2e4, 1e6} Ohm,
     8 deg) and (b) the environment's action range (theta0 in {2, 5, 8, 12} deg x f in {3, 6, 9, 13}
     Hz at R_opt(f), plus 12 deg at R in {1e2, 1e6, 1e8} Ohm at 6 and 13 Hz); writes the errors
@@ -57,7 +58,7 @@ def grid(which: str) -> list[dict]:
     return cases
 
 
-def accuracy(which: str, out: str, workers: int) -> None:
+def accuracy(which: str, out: str, workers: int, env_steps: int = ENV_STEPS_PER_CYCLE) -> None:
     base = grid(which)
     runs = []
     for c in base:
@@ -65,7 +66,7 @@ def accuracy(which: str, out: str, workers: int) -> None:
         common.update(cycles=8, average_cycles=2, ramp_cycles=2.0, fluid="uvlm")
         runs.append({**common, "fidelity": "reference"})
         runs.append({**common, "fidelity": "accurate"})
-        runs.append({**common, "fidelity": "accurate", "dt": 1.0 / (c["frequency_hz"] * ENV_STEPS_PER_CYCLE)})
+        runs.append({**common, "fidelity": "accurate", "dt": 1.0 / (c["frequency_hz"] * env_steps)})
     t0 = time.perf_counter()
     rows = run_sweep(runs, workers=workers, desc="accurate vs reference")
     wall = time.perf_counter() - t0
@@ -151,6 +152,12 @@ def main() -> None:
     a.add_argument("--grid", choices=("a", "b", "all"), default="all", help="which grid (default all)")
     a.add_argument("--out", default="bench_accurate.csv", help="CSV of the errors (default %(default)s)")
     a.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
+    a.add_argument(
+        "--env-steps",
+        type=int,
+        default=ENV_STEPS_PER_CYCLE,
+        help="steps per cycle of the environment's step (default %(default)s)",
+    )
     s = sub.add_parser("speed", help="steps per second: coupled solvers and the env")
     s.add_argument(
         "--k", type=float, action="append", help="reduced frequency (repeatable; default 4 and 11)"
@@ -158,7 +165,7 @@ def main() -> None:
     s.add_argument("--env-steps", type=int, default=30, help="timed env steps per task (default 30)")
     args = ap.parse_args()
     if args.cmd == "accuracy":
-        accuracy(args.grid, args.out, args.workers)
+        accuracy(args.grid, args.out, args.workers, args.env_steps)
     else:
         speed(args.k or [4.0, 11.0], args.env_steps)
 

@@ -5,7 +5,6 @@
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -17,22 +16,13 @@ from piezotail_env.kinematics import PitchController
 from piezotail_env.solvers.base import Solver, SolverError, Trajectory
 from piezotail_env.solvers.registry import FIDELITIES, fidelity_info, make_solver
 from piezotail_env.tasks import TASKS, RewardScales, Task, make_task
+from piezotail_env.validation import check_nonnegative, check_range
 
 __all__ = ["FIDELITIES", "TASKS", "PiezoTailEnv"]
 
 #: The default fidelity of the environment.
 DEFAULT_FIDELITY = "fast"
 _OBS_CLIP = 10.0
-
-
-def _check_range(name: str, rng: Any, lo: float, hi: float) -> tuple[float, float]:
-    try:
-        a, b = (float(rng[0]), float(rng[1]))
-    except (TypeError, ValueError, IndexError) as exc:
-        raise ValueError(f"{name} must be a pair (low, high), got {rng!r}") from exc
-    if len(rng) != 2 or not (math.isfinite(a) and math.isfinite(b)) or not (lo <= a < b <= hi):
-        raise ValueError(f"{name} must be a pair low < high within [{lo:g}, {hi:g}], got {rng!r}")
-    return a, b
 
 
 def _as_config(config: TailConfig | dict | None) -> TailConfig:
@@ -195,19 +185,16 @@ class PiezoTailEnv(gym.Env):
         self.transition_cycles = float(transition_cycles)
         self.spin_up_cycles = float(spin_up_cycles)
         self.steps_per_cycle = steps_per_cycle
-        self.amplitude_range_deg = _check_range("amplitude_range_deg", amplitude_range_deg, 0.1, 30.0)
-        self.frequency_range_hz = _check_range("frequency_range_hz", frequency_range_hz, 0.1, 25.0)
-        self.resistance_range_ohm = _check_range("resistance_range_ohm", resistance_range_ohm, 1e-3, 1e15)
+        self.amplitude_range_deg = check_range("amplitude_range_deg", amplitude_range_deg, 0.1, 30.0)
+        self.frequency_range_hz = check_range("frequency_range_hz", frequency_range_hz, 0.1, 25.0)
+        self.resistance_range_ohm = check_range("resistance_range_ohm", resistance_range_ohm, 1e-3, 1e15)
         self.flow_speed_range = None
         if flow_speed_range is not None:
-            self.flow_speed_range = _check_range("flow_speed_range", flow_speed_range, 0.01, 5.0)
+            self.flow_speed_range = check_range("flow_speed_range", flow_speed_range, 0.01, 5.0)
         if not (isinstance(harvest_reference_w, (int, float)) and harvest_reference_w > 0):
             raise ValueError(f"harvest_reference_w must be > 0, got {harvest_reference_w!r}")
         self.harvest_reference_w = float(harvest_reference_w)
-        if (isinstance(failure_penalty, bool) or not isinstance(failure_penalty, (int, float))
-                or not math.isfinite(failure_penalty) or failure_penalty < 0):  # fmt: skip
-            raise ValueError(f"failure_penalty must be a finite number >= 0, got {failure_penalty!r}")
-        self.failure_penalty = float(failure_penalty)
+        self.failure_penalty = check_nonnegative("failure_penalty", failure_penalty)
         self.render_mode = render_mode
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)

@@ -10,11 +10,12 @@ No physics here: a task sees the cycle statistics of each env step
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
+
+from piezotail_env.validation import check_nonnegative, check_range
 
 __all__ = [
     "TASKS",
@@ -35,27 +36,6 @@ class RewardScales:
     thrust_n: float
     power_w: float
     harvest_w: float
-
-
-def _check_weight(name: str, value: Any) -> float:
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, (int, float))
-        or not math.isfinite(value)
-        or value < 0
-    ):
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-    return float(value)
-
-
-def _check_range(name: str, rng: Any, lo: float, hi: float) -> tuple[float, float]:
-    try:
-        a, b = (float(rng[0]), float(rng[1]))
-    except (TypeError, ValueError, IndexError) as exc:
-        raise ValueError(f"{name} must be a pair (low, high), got {rng!r}") from exc
-    if len(rng) != 2 or not (math.isfinite(a) and math.isfinite(b)) or not (lo <= a < b <= hi):
-        raise ValueError(f"{name} must be a pair low < high within [{lo:g}, {hi:g}], got {rng!r}")
-    return a, b
 
 
 class Task:
@@ -82,11 +62,11 @@ class Task:
         thrust_demand_range: tuple[float, float] = (0.1, 0.8),
         demand_segment_steps: tuple[int, int] = (6, 16),
     ) -> None:
-        self.thrust_weight = _check_weight("thrust_weight", thrust_weight)
-        self.harvest_weight = _check_weight("harvest_weight", harvest_weight)
-        self.effort_weight = _check_weight("effort_weight", effort_weight)
-        self.tracking_weight = _check_weight("tracking_weight", tracking_weight)
-        self.thrust_demand_range = _check_range("thrust_demand_range", thrust_demand_range, -5.0, 5.0)
+        self.thrust_weight = check_nonnegative("thrust_weight", thrust_weight)
+        self.harvest_weight = check_nonnegative("harvest_weight", harvest_weight)
+        self.effort_weight = check_nonnegative("effort_weight", effort_weight)
+        self.tracking_weight = check_nonnegative("tracking_weight", tracking_weight)
+        self.thrust_demand_range = check_range("thrust_demand_range", thrust_demand_range, -5.0, 5.0)
         seg = demand_segment_steps
         if (not isinstance(seg, (tuple, list)) or len(seg) != 2 or not all(isinstance(x, int) for x in seg)
                 or not 1 <= seg[0] <= seg[1]):  # fmt: skip
