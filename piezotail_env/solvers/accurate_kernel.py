@@ -44,6 +44,13 @@ from piezotail_env.fluid.uvlm.kernels import (
     ring_induction_matrix,
     wake_segments,
 )
+from piezotail_env.structure.newmark_kernels import (
+    circuit_history,
+    circuit_voltage,
+    lu_factor,
+    lu_solve,
+    root_torque,
+)
 
 __all__ = [
     "N_OUT",
@@ -60,54 +67,6 @@ N_OUT = 8
 STATUS_OK = 0
 STATUS_CONVERGENCE = 1
 STATUS_NONFINITE = 2
-
-
-@njit(**JIT_OPTIONS)
-def lu_factor(a, piv):
-    """In-place LU with partial pivoting of the square ``a``; row swaps in ``piv``."""
-    n = a.shape[0]
-    for k in range(n):
-        p = k
-        best = abs(a[k, k])
-        for i in range(k + 1, n):
-            if abs(a[i, k]) > best:
-                best = abs(a[i, k])
-                p = i
-        piv[k] = p
-        if p != k:
-            for j in range(n):
-                t = a[k, j]
-                a[k, j] = a[p, j]
-                a[p, j] = t
-        inv = 1.0 / a[k, k]
-        for i in range(k + 1, n):
-            a[i, k] *= inv
-            f = a[i, k]
-            if f != 0.0:
-                for j in range(k + 1, n):
-                    a[i, j] -= f * a[k, j]
-
-
-@njit(**JIT_OPTIONS)
-def lu_solve(lu, piv, b):
-    """Solve in place: ``b`` <- A^-1 b with the factors of :func:`lu_factor`."""
-    n = lu.shape[0]
-    for k in range(n):
-        p = piv[k]
-        if p != k:
-            t = b[k]
-            b[k] = b[p]
-            b[p] = t
-    for i in range(n):
-        acc = b[i]
-        for j in range(i):
-            acc -= lu[i, j] * b[j]
-        b[i] = acc
-    for i in range(n - 1, -1, -1):
-        acc = b[i]
-        for j in range(i + 1, n):
-            acc -= lu[i, j] * b[j]
-        b[i] = acc / lu[i, i]
 
 
 @njit(**JIT_OPTIONS)
@@ -488,8 +447,7 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
                     kk = k_bend[i, j] + thd * thd * k_geo[i, j] + k_a[i, j]
                     acc -= (c_tot[i, j] + c_a[i, j]) * v_hat[j] + kk * q_hat[j]
                 if has_circuit:
-                    hist = theta_c * eta2 / eta1 * volt[0] - theta_c * theta_c / (2.0 * eta1) * bv0
-                    acc += hist * bvec[i]
+                    acc += circuit_history(volt[0], bv0, theta_c, eta1, eta2) * bvec[i]
                 rhs0[i] = acc + kq[i]
             iters = 0
             residual = math.inf
@@ -553,26 +511,14 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
             bv1 = 0.0
             for d in range(n_dof):
                 bv1 += bvec[d] * (v1[d] + v[d])
-            volt[0] = (-eta2 / eta1 * volt[0] + theta_c / (2.0 * eta1) * bv1) if has_circuit else 0.0
+            volt[0] = circuit_voltage(volt[0], bv1, theta_c, eta1, eta2) if has_circuit else 0.0
             for d in range(n_dof):
                 v_prev[d] = v[d]
                 q[d] = q1[d]
                 v[d] = v1[d]
                 a[d] = a1[d]
-        # root torque: theta_tt (I0 - q K_G q) - 2 theta_t (q K_G v) - f_theta . a, minus the fluid M_y
-        qkq = 0.0
-        qkv = 0.0
-        fa = 0.0
-        for i in range(n_dof):
-            sq = 0.0
-            sv = 0.0
-            for j in range(n_dof):
-                sq += k_geo[i, j] * q[j]
-                sv += k_geo[i, j] * v[j]
-            qkq += q[i] * sq
-            qkv += q[i] * sv
-            fa += f_theta[i] * a[i]
-        torque = thdd * (rot_inertia - qkq) - 2.0 * thd * qkv - fa - tot[2]
+        # root torque (NewmarkIntegrator.root_torque) minus the fluid moment M_y
+        torque = root_torque(q, v, a, k_geo, f_theta, rot_inertia, thd, thdd) - tot[2]
         # prescribed wake: every line moves U dt; the trailing leg line is shed
         for m in range(count):
             slot = (head - m + cap) % cap

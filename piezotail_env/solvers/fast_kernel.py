@@ -7,47 +7,23 @@ caller (:class:`~piezotail_env.solvers.fast.FastCoupledSolver` keeps them), so a
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
-from piezotail_env.fluid.uvlm.kernels import JIT_OPTIONS
+from piezotail_env.jit import JIT_OPTIONS
+from piezotail_env.structure.newmark_kernels import (
+    circuit_history,
+    circuit_voltage,
+    lu_factor,
+    lu_solve,
+    root_torque,
+)
 
 __all__ = ["run_interval", "N_OUT"]
 
 #: Columns of the per-step output array ``out`` of :func:`run_interval`:
 #: thrust, lateral force, input power, fluid power, root torque, voltage.
 N_OUT = 6
-
-
-@njit(**JIT_OPTIONS)
-def _solve_inplace(s, rhs, x, nn):
-    """x = s^-1 rhs by Gaussian elimination with partial pivoting; s and rhs are overwritten."""
-    for k in range(nn):
-        p = k
-        best = abs(s[k, k])
-        for i in range(k + 1, nn):
-            if abs(s[i, k]) > best:
-                best = abs(s[i, k])
-                p = i
-        if p != k:
-            for j in range(nn):
-                tmp = s[k, j]
-                s[k, j] = s[p, j]
-                s[p, j] = tmp
-            tmp = rhs[k]
-            rhs[k] = rhs[p]
-            rhs[p] = tmp
-        inv = 1.0 / s[k, k]
-        for i in range(k + 1, nn):
-            f = s[i, k] * inv
-            if f != 0.0:
-                for j in range(k + 1, nn):
-                    s[i, j] -= f * s[k, j]
-                rhs[i] -= f * rhs[k]
-    for i in range(nn - 1, -1, -1):
-        acc = rhs[i]
-        for j in range(i + 1, nn):
-            acc -= s[i, j] * x[j]
-        x[i] = acc / s[i, i]
 
 
 # fmt: off
@@ -78,6 +54,7 @@ def run_interval(  # noqa: C901 - numba kernel: one flat loop nest on purpose (n
     """
     n_steps = theta.shape[0]
     nd = q.shape[0]
+    w_piv = np.empty(nd, dtype=np.int64)  # pivots of the effective matrix (one small array per call)
     kk = g0.shape[0]
     cap = gw.shape[0]
     ny = gw.shape[1]
@@ -140,10 +117,13 @@ def run_interval(  # noqa: C901 - numba kernel: one flat loop nest on purpose (n
                 bv0 = 0.0
                 for i in range(nd):
                     bv0 += bvec[i] * v[i]
-                hist = theta_c * eta2 / eta1 * volt[0] - theta_c * theta_c / (2.0 * eta1) * bv0
+                hist = circuit_history(volt[0], bv0, theta_c, eta1, eta2)
                 for i in range(nd):
                     w_rhs[i] += hist * bvec[i]
-            _solve_inplace(w_s, w_rhs, w_x, nd)
+            lu_factor(w_s, w_piv)
+            for i in range(nd):
+                w_x[i] = w_rhs[i]
+            lu_solve(w_s, w_piv, w_x)
             bv = 0.0
             for i in range(nd):
                 bv += bvec[i] * (v[i] + w_vh[i] + 0.5 * dt * w_x[i])  # B . (v1 + v0)
@@ -152,7 +132,7 @@ def run_interval(  # noqa: C901 - numba kernel: one flat loop nest on purpose (n
                 v[i] = w_vh[i] + 0.5 * dt * w_x[i]
                 a[i] = w_x[i]
             if has_circuit:
-                volt[0] = -eta2 / eta1 * volt[0] + theta_c / (2.0 * eta1) * bv
+                volt[0] = circuit_voltage(volt[0], bv, theta_c, eta1, eta2)
         # circulation at the new level
         for r in range(kk):
             acc = w_cn[r]
@@ -199,19 +179,8 @@ def run_interval(  # noqa: C901 - numba kernel: one flat loop nest on purpose (n
                 fx -= f_z * slope
                 my -= x_load[i] * f_z
                 pfl -= f_z * vbody
-        # root torque (in-vacuo part as NewmarkIntegrator.root_torque, minus the fluid moment)
-        if nd > 0:
-            qkq = 0.0
-            qkv = 0.0
-            fa = 0.0
-            for i in range(nd):
-                fa += f_theta[i] * a[i]
-                for j in range(nd):
-                    qkq += q[i] * k_g[i, j] * q[j]
-                    qkv += q[i] * k_g[i, j] * v[j]
-            torque = thdd * (rot_inertia - qkq) - 2.0 * thd * qkv - fa
-        else:
-            torque = thdd * rot_inertia
+        # root torque (NewmarkIntegrator.root_torque) minus the fluid moment
+        torque = root_torque(q, v, a, k_g, f_theta, rot_inertia, thd, thdd)
         torque -= my
         out[st, 0] = -fx
         out[st, 1] = fz

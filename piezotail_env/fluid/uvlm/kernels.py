@@ -22,10 +22,11 @@ Conventions (see ``docs/uvlm.md``):
 from __future__ import annotations
 
 import math
-from typing import Literal, TypedDict
 
 import numpy as np
 from numba import njit
+
+from piezotail_env.jit import JIT_OPTIONS
 
 __all__ = [
     "JIT_OPTIONS",
@@ -44,19 +45,6 @@ __all__ = [
     "lattice_geometry",
 ]
 
-
-class _JitOptions(TypedDict):
-    """The keyword arguments of ``njit`` used here (typed, so ``njit(**JIT_OPTIONS)`` type-checks)."""
-
-    cache: bool
-    fastmath: bool
-    nogil: bool
-    error_model: Literal["python", "numpy"]
-
-
-#: All numba flags of the package, in one place. ``fastmath`` lets LLVM vectorise the Biot-Savart
-#: inner loop (about 2x); results agree with the plain-numpy twins in ``tests/naive.py`` to ~1e-13.
-JIT_OPTIONS: _JitOptions = {"cache": True, "fastmath": True, "nogil": True, "error_model": "numpy"}
 
 _INV_4PI = 1.0 / (4.0 * math.pi)
 #: Absolute regularisation (m^2 and m^4) against division by zero at a segment's end points.
