@@ -185,3 +185,41 @@ def test_env_gives_every_cycle_the_same_number_of_steps_on_the_accurate_fidelity
     assert 1.0 / (13.0 * 16) < env.solver.dt < 1.0 / (2.0 * 16)
     env.step(np.array([0.0, 1.0, 0.0], dtype=np.float32))
     assert env.solver.dt == pytest.approx(1.0 / (13.0 * 16), rel=1e-6)
+
+
+# Agreement with the reference (prescribed wake, its default dt; 8 cycles, the last 2 averaged):
+# harvest, voltage amplitude and A/A_inf within 5 %, mean thrust and input power within 10 %
+# (issue targets; measured worst cases in docs/accurate.md).
+TARGETS = {"harvested_power_w": 0.05, "voltage_amplitude_v": 0.05, "tip_amplitude_ratio": 0.05,
+           "thrust_n": 0.10, "input_power_w": 0.10}  # fmt: skip
+
+
+def _action_range_grid():
+    cfg = pt.TailConfig()
+    cases = [
+        (amp, f, cfg.optimal_resistance_ohm(f))
+        for amp in (2.0, 5.0, 8.0, 12.0)
+        for f in (3.0, 6.0, 9.0, 13.0)
+    ]
+    cases += [(12.0, f, r) for f in (6.0, 13.0) for r in (1e2, 1e6, 1e8)]
+    return cases
+
+
+def _check_against_reference(amp, f, r):
+    cfg = pt.TailConfig()
+    kw = dict(cycles=8, average_cycles=2, ramp_cycles=2.0, fluid="uvlm")
+    ref = pt.simulate(cfg, f, amp, r, fidelity="reference", **kw).summary()
+    acc = pt.simulate(cfg, f, amp, r, fidelity="accurate", **kw).summary()
+    for name, tol in TARGETS.items():
+        assert acc[name] == pytest.approx(ref[name], rel=tol), name
+
+
+def test_worst_case_of_the_action_range_meets_the_targets_against_the_reference():
+    """12 deg, 9 Hz, R_opt: the largest errors of the grid (harvest +2.2 %, thrust +2.2 %)."""
+    _check_against_reference(12.0, 9.0, pt.TailConfig().optimal_resistance_ohm(9.0))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("amp,f,r", _action_range_grid())
+def test_action_range_meets_the_targets_against_the_reference(amp, f, r):
+    _check_against_reference(amp, f, r)
