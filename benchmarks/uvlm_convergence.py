@@ -94,13 +94,17 @@ STUDIES = {
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true", help="fewer cases")
-    ap.add_argument("--only", default="dt,lattice,wake,core,free")
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="k = 6 only (the default runs k = 2, 6 and 11)")
+    ap.add_argument(
+        "--only",
+        default="dt,lattice,wake,core,free",
+        help="comma-separated studies to run (default %(default)s)",
+    )
     args = ap.parse_args()
     only = args.only.split(",")
     t0 = time.time()
-    for k in KS:
+    for k in (6.0,) if args.quick else KS:
         print(f"\n### k = {k:g}")
         for name, study in STUDIES.items():
             if name in only:
