@@ -223,3 +223,24 @@ def test_worst_case_of_the_action_range_meets_the_targets_against_the_reference(
 @pytest.mark.parametrize("amp,f,r", _action_range_grid())
 def test_action_range_meets_the_targets_against_the_reference(amp, f, r):
     _check_against_reference(amp, f, r)
+
+
+@pytest.mark.parametrize("piezo,k,amp", [(True, 2.0, 8.0), (True, 6.0, 8.0), (False, 11.0, 8.0)])
+def test_far_wake_sampled_every_other_step_keeps_the_cycle_means(piezo, k, amp):
+    """The wake groups beyond 0.1 chords behind the last collocation point, evaluated every second
+    step and extrapolated quadratically in time in between: the last cycle's means within 0.5 % of
+    evaluating them at every step (measured <= 0.34 % at the environment's 48 steps per cycle)."""
+    cfg = pt.TailConfig(piezo=piezo)
+    f = cfg.frequency_hz(k)
+    dt = 1.0 / (48 * f)
+    n = 8 * 48
+    th, thd, thdd = HarmonicPitch(math.radians(amp), f, ramp_time_s=2.0 / f).evaluate(np.arange(n + 1) * dt)
+    out = []
+    for every in (1, 2):
+        s = AccurateSolver(cfg, 2e4, dt)
+        s.slow_wake_every = every
+        s.reset(thdd[0])
+        tr = s.advance(th[1:], thd[1:], thdd[1:])
+        out.append([tr.thrust[-96:].mean(), tr.input_power[-96:].mean(), np.ptp(tr.q[-96:, -2])]
+                   + ([np.ptp(tr.voltage[-96:])] if piezo else []))  # fmt: skip
+    np.testing.assert_allclose(out[1], out[0], rtol=5e-3)

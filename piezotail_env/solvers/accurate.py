@@ -34,13 +34,26 @@ ACCURATE_FAR_WAKE_COARSENING = 0.1
 ACCURATE_NEWTON_TOLERANCE = 1e-5
 
 
-def _mirror_tables(mirror: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(evaluated points, source row of every point, sign of v) of a span mirror (lattice.SpanMirror)."""
+def _mirror_tables(
+    mirror: np.ndarray, skip: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(evaluated points, source row of every point, sign of v) of a span mirror (lattice.SpanMirror).
+    Points in ``skip`` (and their images) are not evaluated; their source row is 0 (a caller
+    that skips them must not use their velocity)."""
     p = np.arange(mirror.size)
-    evaluated = np.flatnonzero(p <= mirror)
-    pos = np.empty(mirror.size, dtype=np.int64)
+    keep = p <= mirror
+    if skip is not None:
+        keep[skip] = False
+    evaluated = np.flatnonzero(keep)
+    pos = np.zeros(mirror.size, dtype=np.int64)
     pos[evaluated] = np.arange(evaluated.size)
     return evaluated.astype(np.int64), pos[np.minimum(p, mirror)], np.where(p <= mirror, 1.0, -1.0)
+
+
+def _trailing_legs(nx: int, ny: int) -> np.ndarray:
+    """The spanwise legs of the last vertex line in ``kernels.lattice_segments`` order: they carry
+    the vorticity shed in the last step and get no force, so their velocity is never needed."""
+    return np.arange(nx * ny, (nx + 1) * ny)
 
 
 class AccurateSolver:
@@ -92,6 +105,13 @@ class AccurateSolver:
         self.refresh_far_wake = False
         #: predictor of the new velocity: v* = v^n + e (v^n - v^{n-1}); 0 = Newmark's a* = a^n
         self.extrapolation = 1.0
+        #: far-wake groups beyond this many chords behind the last collocation point are sampled
+        #: every ``slow_wake_every`` steps and extrapolated quadratically in time in between
+        #: (docs/accurate.md: 0.1 chords and every 2 steps move the cycle means by < 0.35 % at 48
+        #: steps per cycle; every 4 by up to 1.8 %); slow_wake_every = 1 evaluates every group
+        #: at every step
+        self.slow_wake_from_chords = 0.1
+        self.slow_wake_every = 2
         dt = float(dt)
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f"dt must be a positive finite time step (s), got {dt!r}")
@@ -110,7 +130,7 @@ class AccurateSolver:
         self._jacobian_parts(operators)
         col, mid = lattice_mirrors(config.n_chordwise, config.n_spanwise)
         self._col = _mirror_tables(col)
-        self._mid = _mirror_tables(mid)
+        self._mid = _mirror_tables(mid, skip=_trailing_legs(config.n_chordwise, config.n_spanwise))
         self._ring_seg, self._ring_sign = uv_ring_incidence(config.n_chordwise, config.n_spanwise)
         self.state: BeamState | None = None
         self.step_index = 0
@@ -201,6 +221,12 @@ class AccurateSolver:
         self._lines = np.zeros((cap, uv.ny + 1, 3))
         self._wgam = np.zeros((cap, uv.ny))
         self._head_count = np.array([cap - 1, 0], dtype=np.int64)
+        kh, ph = self._col[0].size, self._mid[0].size
+        self._slow_col = np.zeros((3, kh, 3))
+        self._slow_mid = np.zeros((3, ph, 3))
+        self._slow_t = np.zeros(3)
+        self._slow_state = np.zeros(2, dtype=np.int64)
+        self._t_clock = np.zeros(1)
         out = Trajectory.empty(1, self.beam.n_dof)
         out.root_torque[0] = self.integrator.root_torque(self.state, 0.0, theta_ddot0)
         return out
@@ -235,6 +261,8 @@ class AccurateSolver:
             self._c_a, self._k_a,
             self.far_wake_coarsening, cfg.freestream_speed_m_s * self.dt, self._offset,
             self.geometry_passes, self.refresh_far_wake, self.extrapolation,
+            self.slow_wake_from_chords * cfg.chord_m, self.slow_wake_every,
+            self._slow_col, self._slow_mid, self._slow_t, self._slow_state, self._t_clock,
             q, v, a, self._v_prev, volt, self._g0, self._g1, self._lines, self._wgam, self._head_count,
             out, q_hist, v_hist,
         )  # fmt: skip

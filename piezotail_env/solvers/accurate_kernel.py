@@ -107,6 +107,51 @@ def _gather(points, idx, out):
             out[p, d] = points[idx[p], d]
 
 
+@njit(**JIT_OPTIONS)
+def _split_far(fseg, ng, ny, g_split, fast_buf, slow_buf):
+    """Split the coarsened far wake (``coarse_wake_segments`` order) at group ``g_split``: the
+    spanwise lines 1..g_split and the streamwise legs of groups 1..g_split-1 (near the body) into
+    ``fast``, the rest into ``slow``; returns the two C-contiguous (7, n) views."""
+    n_sp = ng * ny
+    a0 = g_split * ny  # spanwise segments in fast
+    b0 = (g_split - 1) * (ny + 1)  # streamwise segments in fast
+    n_st = (ng - 1) * (ny + 1)
+    n_fast = a0 + b0
+    n_slow = (n_sp - a0) + (n_st - b0)
+    fast = fast_buf[: 7 * n_fast].reshape((7, n_fast))
+    slow = slow_buf[: 7 * n_slow].reshape((7, n_slow))
+    for d in range(7):
+        k = 0
+        for s in range(a0):
+            fast[d, k] = fseg[d, s]
+            k += 1
+        for s in range(n_sp, n_sp + b0):
+            fast[d, k] = fseg[d, s]
+            k += 1
+        k = 0
+        for s in range(a0, n_sp):
+            slow[d, k] = fseg[d, s]
+            k += 1
+        for s in range(n_sp + b0, n_sp + n_st):
+            slow[d, k] = fseg[d, s]
+            k += 1
+    return fast, slow
+
+
+@njit(**JIT_OPTIONS)
+def _extrapolate(hist, times, t, out):
+    """out += the quadratic through the three samples hist[0..2] (at times[0..2]) at time t."""
+    t0 = times[0]
+    t1 = times[1]
+    t2 = times[2]
+    l0 = (t - t1) * (t - t2) / ((t0 - t1) * (t0 - t2))
+    l1 = (t - t0) * (t - t2) / ((t1 - t0) * (t1 - t2))
+    l2 = (t - t0) * (t - t1) / ((t2 - t0) * (t2 - t1))
+    for p in range(out.shape[0]):
+        for d in range(3):
+            out[p, d] += l0 * hist[0, p, d] + l1 * hist[1, p, d] + l2 * hist[2, p, d]
+
+
 # fmt: off
 @njit(**JIT_OPTIONS)
 def _loads(  # noqa: C901 - numba kernel: one flat pass over the lattice's legs and panels
@@ -242,6 +287,8 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
     geometry_passes, refresh_far,               # lattices per step (1: at the predictor only); far
                                                 # wake re-evaluated on the last pass
     extrapolation,                              # predictor v* = v^n + e (v^n - v^{n-1}); 0 or 1
+    slow_from_m, slow_every,                    # far wake beyond this distance sampled every n steps
+    slow_col, slow_mid, slow_t, slow_state, t_clock,  # its samples (3, ., 3), times, [count, age], t
     q, v, a, v_prev, volt, g0, g1, lines, wgam, head_count,  # state, advanced in place
     out, q_out, v_out,                          # (n_steps, N_OUT), (n_steps, n_dof) x 2
 ):
@@ -286,6 +333,10 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
     vw_mid = np.empty((n_seg, 3))
     near = np.empty((7, 2 * ny + 1))
     far_buf = np.empty(7 * ((cap + 1) * ny + cap * (ny + 1)))
+    fast_buf = np.empty(far_buf.shape[0])
+    slow_buf = np.empty(far_buf.shape[0])
+    vs_col = np.empty((kh, 3))
+    vs_mid = np.empty((ph, 3))
     zeros_g = np.zeros((nx, ny))
     starts = np.empty(cap + 3, dtype=np.int64)
     gbar = np.empty((cap + 2, ny))
@@ -395,12 +446,62 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
                         n_far = ng * ny + (ng - 1) * (ny + 1)
                         fseg = far_buf[: 7 * n_far].reshape((7, n_far))
                         coarse_wake_segments(lines, wgam, head, starts[: ng + 1], gbar[:ng], fseg)
+                        # groups beyond slow_from_m behind the last collocation point: their velocity
+                        # at the body is smooth in time, sampled every slow_every steps (quadratic)
+                        g_split = ng
+                        if slow_every > 1:
+                            for g in range(1, ng):
+                                if offset_m + starts[g] * row_m >= slow_from_m:
+                                    g_split = g
+                                    break
+                        if g_split < ng:
+                            fast, slow = _split_far(fseg, ng, ny, g_split, fast_buf, slow_buf)
+                            induced_velocity(col_h, fast, core2, vf_col_h)
+                            induced_velocity(mids_h, fast, core2, vf_mid_h)
+                            t_now = t_clock[0] + dt
+                            n_have = slow_state[0]
+                            sample = n_have < 3 or slow_state[1] >= slow_every
+                            if sample:
+                                for p in range(kh):
+                                    for d in range(3):
+                                        vs_col[p, d] = 0.0
+                                for p in range(ph):
+                                    for d in range(3):
+                                        vs_mid[p, d] = 0.0
+                                induced_velocity(col_h, slow, core2, vs_col)
+                                induced_velocity(mids_h, slow, core2, vs_mid)
+                                for m in range(2):
+                                    slow_t[m] = slow_t[m + 1]
+                                    for p in range(kh):
+                                        for d in range(3):
+                                            slow_col[m, p, d] = slow_col[m + 1, p, d]
+                                    for p in range(ph):
+                                        for d in range(3):
+                                            slow_mid[m, p, d] = slow_mid[m + 1, p, d]
+                                slow_t[2] = t_now
+                                slow_col[2] = vs_col
+                                slow_mid[2] = vs_mid
+                                slow_state[0] = min(n_have + 1, 3)
+                                slow_state[1] = 0
+                                for p in range(kh):
+                                    for d in range(3):
+                                        vf_col_h[p, d] += vs_col[p, d]
+                                for p in range(ph):
+                                    for d in range(3):
+                                        vf_mid_h[p, d] += vs_mid[p, d]
+                            else:
+                                _extrapolate(slow_col, slow_t, t_now, vf_col_h)
+                                _extrapolate(slow_mid, slow_t, t_now, vf_mid_h)
+                        else:
+                            slow_state[0] = 0  # no slow part now: its samples are stale
+                            induced_velocity(col_h, fseg, core2, vf_col_h)
+                            induced_velocity(mids_h, fseg, core2, vf_mid_h)
                     else:
                         n_far = (count + 1) * ny + count * (ny + 1) - (2 * ny + 1)
                         fseg = far_buf[: 7 * n_far].reshape((7, n_far))
                         wake_segments(verts[nx], lines, wgam, head, count, near, fseg)
-                    induced_velocity(col_h, fseg, core2, vf_col_h)
-                    induced_velocity(mids_h, fseg, core2, vf_mid_h)
+                        induced_velocity(col_h, fseg, core2, vf_col_h)
+                        induced_velocity(mids_h, fseg, core2, vf_mid_h)
             for p in range(kh):
                 for d in range(3):
                     vw_col_h[p, d] = vf_col_h[p, d]
@@ -532,6 +633,8 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
         for j in range(ny):
             wgam[head, j] = gam[(nx - 1) * ny + j]
         count = min(count + 1, max_rows)
+        slow_state[1] += 1
+        t_clock[0] += dt
         head_count[0] = head
         head_count[1] = count
         gmax = 0.0

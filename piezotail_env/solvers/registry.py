@@ -137,7 +137,7 @@ register(Fidelity(
 register(Fidelity(
     "accurate",
     "the reference's nonlinear UVLM (displaced wake, deflected lattice) with one lattice per step at a "
-    "velocity-extrapolated predictor, the interval in one numba call: within ~1 % of medium, 4-5x faster "
+    "velocity-extrapolated predictor, the interval in one numba call: within ~1 % of medium, 5x faster "
     "(docs/accurate.md)",
     _accurate, ("uvlm",), ("prescribed",), variable_time_step=True,
 ))  # fmt: skip
