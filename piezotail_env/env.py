@@ -107,7 +107,7 @@ class PiezoTailEnv(gym.Env):
     per core, exact to first order but overstating the in-water resonance at large amplitude, see
     docs/fast.md; "medium": the nonlinear UVLM with a coarsened far wake and a looser Newton
     tolerance, within ~1-2 % of the reference, 2.5-7x faster than it, docs/medium.md; "accurate":
-    the same nonlinear model with one lattice per step in one numba call per interval, ~50 env
+    the same nonlinear model with one lattice per step in one numba call per interval, ~55 env
     steps/s per core, within the accuracy targets of the reference at its time step,
     docs/accurate.md; "reference": the nonlinear UVLM, about one env step per second; the names
     come from ``piezotail_env.solvers.FIDELITIES``), ``config`` (a TailConfig or a dict of

@@ -112,6 +112,13 @@ class AccurateSolver:
         #: at every step
         self.slow_wake_from_chords = 0.1
         self.slow_wake_every = 2
+        #: the bound lattice's induction at its legs (a function of the deflection in the body
+        #: frame) sampled every this many steps, quadratic in time between (1 = every step; 2
+        #: moves the cycle means by <= 0.12 %, 3 by <= 0.46 %, docs/accurate.md)
+        self.bound_every = 2
+        #: sample the influence matrix with the bound induction (it moves the means by up to 0.5 %
+        #: at every 2 steps, the input power at k = 11; off: built at every step)
+        self.sample_influence_matrix = False
         dt = float(dt)
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f"dt must be a positive finite time step (s), got {dt!r}")
@@ -227,6 +234,10 @@ class AccurateSolver:
         self._slow_t = np.zeros(3)
         self._slow_state = np.zeros(2, dtype=np.int64)
         self._t_clock = np.zeros(1)
+        self._bound_hist = np.zeros((3, ph, 3, kh))
+        self._aic_hist = np.zeros((3, kh, kh))
+        self._bound_t = np.zeros(3)
+        self._bound_state = np.zeros(2, dtype=np.int64)
         out = Trajectory.empty(1, self.beam.n_dof)
         out.root_torque[0] = self.integrator.root_torque(self.state, 0.0, theta_ddot0)
         return out
@@ -263,6 +274,8 @@ class AccurateSolver:
             self.geometry_passes, self.refresh_far_wake, self.extrapolation,
             self.slow_wake_from_chords * cfg.chord_m, self.slow_wake_every,
             self._slow_col, self._slow_mid, self._slow_t, self._slow_state, self._t_clock,
+            self.bound_every, self.sample_influence_matrix,
+            self._bound_hist, self._aic_hist, self._bound_t, self._bound_state,
             q, v, a, self._v_prev, volt, self._g0, self._g1, self._lines, self._wgam, self._head_count,
             out, q_hist, v_hist,
         )  # fmt: skip

@@ -289,6 +289,8 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
     extrapolation,                              # predictor v* = v^n + e (v^n - v^{n-1}); 0 or 1
     slow_from_m, slow_every,                    # far wake beyond this distance sampled every n steps
     slow_col, slow_mid, slow_t, slow_state, t_clock,  # its samples (3, ., 3), times, [count, age], t
+    bound_every, aic_sampled, bound_hist, aic_hist, bound_t, bound_state,  # the lattice's self-
+                                                # influence (body frame) sampled every n steps
     q, v, a, v_prev, volt, g0, g1, lines, wgam, head_count,  # state, advanced in place
     out, q_out, v_out,                          # (n_steps, N_OUT), (n_steps, n_dof) x 2
 ):
@@ -336,6 +338,20 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
     fast_buf = np.empty(far_buf.shape[0])
     slow_buf = np.empty(far_buf.shape[0])
     vs_col = np.empty((kh, 3))
+    vb_body = np.empty((ph, 3, kh))
+    verts_b = np.empty((nx + 1, ny + 1, 3))
+    colloc_b = np.empty((k_tot, 3))
+    normals_b = np.empty((k_tot, 3))
+    areas_b = np.empty(k_tot)
+    load_pts_b = np.empty((k_tot, 3))
+    load_normals_b = np.empty((k_tot, 3))
+    r_cross_b = np.empty((k_tot, 3))
+    bn_theta_b = np.empty(k_tot)
+    bn_q_b = np.empty((k_tot, n_dof))
+    seg_b = np.empty((7, n_seg))
+    mids_bh = np.empty((ph, 3))
+    col_bh = np.empty((kh, 3))
+    nrm_bh = np.empty((kh, 3))
     vs_mid = np.empty((ph, 3))
     zeros_g = np.zeros((nx, ny))
     starts = np.empty(cap + 3, dtype=np.int64)
@@ -409,26 +425,91 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
                              verts, colloc, normals, areas, load_pts, load_normals, r_cross, bn_theta, bn_q)
             _gather(colloc, col_eval, col_h)
             _gather(normals, col_eval, nrm_h)
-            influence_matrix(verts, col_h, nrm_h, core2, aic_rows)
-            for p in range(kh):
-                for c in range(kh):
-                    aic_h[p, c] = 0.0
-                for r in range(k_tot):
-                    aic_h[p, col_src[r]] += aic_rows[p, r]
-            lu_factor(aic_h, piv)
+            if bound_every <= 1 or gpass > 0 or not aic_sampled:
+                influence_matrix(verts, col_h, nrm_h, core2, aic_rows)
+                for p in range(kh):
+                    for c in range(kh):
+                        aic_h[p, c] = 0.0
+                    for r in range(k_tot):
+                        aic_h[p, col_src[r]] += aic_rows[p, r]
             # bound segments (geometry) and their midpoints; the bound induction per unit ring
             lattice_segments(verts, zeros_g, seg)
             for s in range(n_seg):
                 for d in range(3):
                     mids[s, d] = 0.5 * (seg[d, s] + seg[3 + d, s])
             _gather(mids, mid_eval, mids_h)
-            ring_induction_matrix(mids_h, seg, ring_seg, ring_sign, core2, vb_full)
-            for p in range(ph):
-                for d in range(3):
+            if bound_every <= 1:
+                ring_induction_matrix(mids_h, seg, ring_seg, ring_sign, core2, vb_full)
+                for p in range(ph):
+                    for d in range(3):
+                        for c in range(kh):
+                            vb_half[p, d, c] = 0.0
+                        for r in range(k_tot):
+                            vb_half[p, d, col_src[r]] += vb_full[p, d, r]
+            elif gpass == 0:
+                # the bound induction depends on the deflection only (in the body frame): sampled
+                # every bound_every steps, quadratic in time between, rotated by theta
+                t_now_b = t_clock[0] + dt
+                if bound_state[0] < 3 or bound_state[1] >= bound_every:
+                    lattice_geometry(1.0, 0.0, x_vert, y_vert, x_col, y_mid, x_load, dx_panel, dy, w, n_col,
+                                     verts_b, colloc_b, normals_b, areas_b, load_pts_b, load_normals_b,
+                                     r_cross_b, bn_theta_b, bn_q_b)
+                    lattice_segments(verts_b, zeros_g, seg_b)
+                    for q_ in range(ph):
+                        s_ = mid_eval[q_]
+                        for d in range(3):
+                            mids_bh[q_, d] = 0.5 * (seg_b[d, s_] + seg_b[3 + d, s_])
+                    ring_induction_matrix(mids_bh, seg_b, ring_seg, ring_sign, core2, vb_full)
+                    for m in range(2):
+                        bound_t[m] = bound_t[m + 1]
+                        bound_hist[m] = bound_hist[m + 1]
+                        aic_hist[m] = aic_hist[m + 1]
+                    if aic_sampled:
+                        # the influence matrix too (normal velocities do not change under the rotation)
+                        _gather(colloc_b, col_eval, col_bh)
+                        _gather(normals_b, col_eval, nrm_bh)
+                        influence_matrix(verts_b, col_bh, nrm_bh, core2, aic_rows)
+                        for p in range(kh):
+                            for c in range(kh):
+                                aic_hist[2, p, c] = 0.0
+                            for r in range(k_tot):
+                                aic_hist[2, p, col_src[r]] += aic_rows[p, r]
+                        aic_h[:, :] = aic_hist[2]
+                    for p in range(ph):
+                        for d in range(3):
+                            for c in range(kh):
+                                bound_hist[2, p, d, c] = 0.0
+                            for r in range(k_tot):
+                                bound_hist[2, p, d, col_src[r]] += vb_full[p, d, r]
+                    bound_t[2] = t_now_b
+                    bound_state[0] = min(bound_state[0] + 1, 3)
+                    bound_state[1] = 0
+                    vb_body[:, :, :] = bound_hist[2]
+                else:
+                    t0_ = bound_t[0]
+                    t1_ = bound_t[1]
+                    t2_ = bound_t[2]
+                    l0 = (t_now_b - t1_) * (t_now_b - t2_) / ((t0_ - t1_) * (t0_ - t2_))
+                    l1 = (t_now_b - t0_) * (t_now_b - t2_) / ((t1_ - t0_) * (t1_ - t2_))
+                    l2 = (t_now_b - t0_) * (t_now_b - t1_) / ((t2_ - t0_) * (t2_ - t1_))
+                    for p in range(ph):
+                        for d in range(3):
+                            for c in range(kh):
+                                vb_body[p, d, c] = (l0 * bound_hist[0, p, d, c] + l1 * bound_hist[1, p, d, c]
+                                                    + l2 * bound_hist[2, p, d, c])
+                    if aic_sampled:
+                        for p in range(kh):
+                            for c in range(kh):
+                                aic_h[p, c] = (l0 * aic_hist[0, p, c] + l1 * aic_hist[1, p, c]
+                                               + l2 * aic_hist[2, p, c])
+                for p in range(ph):
                     for c in range(kh):
-                        vb_half[p, d, c] = 0.0
-                    for r in range(k_tot):
-                        vb_half[p, d, col_src[r]] += vb_full[p, d, r]
+                        bx = vb_body[p, 0, c]
+                        bz = vb_body[p, 2, c]
+                        vb_half[p, 0, c] = cos_t * bx + sin_t * bz
+                        vb_half[p, 1, c] = vb_body[p, 1, c]
+                        vb_half[p, 2, c] = -sin_t * bx + cos_t * bz
+            lu_factor(aic_h, piv)
             # wake velocity at the collocation points and the midpoints: the far wake once per
             # step (at the predictor's lattice), the segments touching the trailing edge every pass
             head = head_count[0]
@@ -634,6 +715,7 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
             wgam[head, j] = gam[(nx - 1) * ny + j]
         count = min(count + 1, max_rows)
         slow_state[1] += 1
+        bound_state[1] += 1
         t_clock[0] += dt
         head_count[0] = head
         head_count[1] = count
