@@ -225,25 +225,30 @@ def test_action_range_meets_the_targets_against_the_reference(amp, f, r):
     _check_against_reference(amp, f, r)
 
 
-@pytest.mark.parametrize("piezo,k,amp", [(True, 2.0, 8.0), (True, 6.0, 8.0), (False, 11.0, 8.0)])
-def test_far_wake_sampled_every_other_step_keeps_the_cycle_means(piezo, k, amp):
-    """The wake groups beyond 0.1 chords behind the last collocation point, evaluated every second
-    step and extrapolated quadratically in time in between: the last cycle's means within 0.5 % of
-    evaluating them at every step (measured <= 0.34 % at the environment's 48 steps per cycle)."""
+def _env_step_cycle_means(piezo, k, amp, **settings):
+    """Last-cycle means at the environment's 48 steps per cycle (8 cycles), with solver settings."""
     cfg = pt.TailConfig(piezo=piezo)
     f = cfg.frequency_hz(k)
     dt = 1.0 / (48 * f)
     n = 8 * 48
     th, thd, thdd = HarmonicPitch(math.radians(amp), f, ramp_time_s=2.0 / f).evaluate(np.arange(n + 1) * dt)
-    out = []
-    for every in (1, 2):
-        s = AccurateSolver(cfg, 2e4, dt)
-        s.slow_wake_every = every
-        s.reset(thdd[0])
-        tr = s.advance(th[1:], thd[1:], thdd[1:])
-        out.append([tr.thrust[-96:].mean(), tr.input_power[-96:].mean(), np.ptp(tr.q[-96:, -2])]
-                   + ([np.ptp(tr.voltage[-96:])] if piezo else []))  # fmt: skip
-    np.testing.assert_allclose(out[1], out[0], rtol=5e-3)
+    s = AccurateSolver(cfg, 2e4, dt)
+    for name, value in settings.items():
+        setattr(s, name, value)
+    s.reset(thdd[0])
+    tr = s.advance(th[1:], thd[1:], thdd[1:])
+    means = [tr.thrust[-48:].mean(), tr.input_power[-48:].mean(), np.ptp(tr.q[-48:, -2])]
+    return np.array(means + ([np.ptp(tr.voltage[-48:])] if piezo else []))
+
+
+@pytest.mark.parametrize("piezo,k,amp", [(True, 2.0, 8.0), (True, 6.0, 8.0), (False, 11.0, 8.0)])
+def test_far_wake_sampled_every_other_step_keeps_the_cycle_means(piezo, k, amp):
+    """The wake groups beyond 0.1 chords behind the last collocation point, evaluated every second
+    step and extrapolated quadratically in time in between: the last cycle's means within 0.5 % of
+    evaluating them at every step (measured <= 0.34 % at the environment's 48 steps per cycle)."""
+    every_step = _env_step_cycle_means(piezo, k, amp, slow_wake_every=1, bound_every=1)
+    sampled = _env_step_cycle_means(piezo, k, amp, slow_wake_every=2, bound_every=1)
+    np.testing.assert_allclose(sampled, every_step, rtol=5e-3)
 
 
 @pytest.mark.parametrize("piezo,k,amp", [(True, 6.0, 8.0), (False, 11.0, 8.0), (True, 8.0, 12.0)])
@@ -251,17 +256,6 @@ def test_bound_induction_sampled_every_other_step_keeps_the_cycle_means(piezo, k
     """The bound lattice's induction at its legs depends only on the deflection in the body frame:
     sampled every second step and extrapolated quadratically in time, it moves the last cycle's
     means by < 0.5 % (measured <= 0.12 %) against evaluating it at every step."""
-    cfg = pt.TailConfig(piezo=piezo)
-    f = cfg.frequency_hz(k)
-    dt = 1.0 / (48 * f)
-    n = 8 * 48
-    th, thd, thdd = HarmonicPitch(math.radians(amp), f, ramp_time_s=2.0 / f).evaluate(np.arange(n + 1) * dt)
-    out = []
-    for every in (1, 2):
-        s = AccurateSolver(cfg, 2e4, dt)
-        s.bound_every = every
-        s.reset(thdd[0])
-        tr = s.advance(th[1:], thd[1:], thdd[1:])
-        out.append([tr.thrust[-96:].mean(), tr.input_power[-96:].mean(), np.ptp(tr.q[-96:, -2])]
-                   + ([np.ptp(tr.voltage[-96:])] if piezo else []))  # fmt: skip
-    np.testing.assert_allclose(out[1], out[0], rtol=5e-3)
+    every_step = _env_step_cycle_means(piezo, k, amp, slow_wake_every=1, bound_every=1)
+    sampled = _env_step_cycle_means(piezo, k, amp, slow_wake_every=1, bound_every=2)
+    np.testing.assert_allclose(sampled, every_step, rtol=5e-3)

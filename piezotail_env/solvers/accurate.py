@@ -196,7 +196,7 @@ class AccurateSolver:
         dt = float(dt)
         if not (math.isfinite(dt) and dt >= self.min_time_step * (1.0 - 1e-12)):
             raise ValueError(f"dt must be >= min_time_step = {self.min_time_step:g} s, got {dt!r}")
-        if dt != self.dt:
+        if abs(dt - self.dt) > 1e-12 * self.dt:  # a round-off change of the step rebuilds nothing
             self._configure(dt, self.load_resistance_ohm)
 
     @property

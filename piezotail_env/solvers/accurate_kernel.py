@@ -138,15 +138,22 @@ def _split_far(fseg, ng, ny, g_split, fast_buf, slow_buf):
     return fast, slow
 
 
-@njit(**JIT_OPTIONS)
-def _extrapolate(hist, times, t, out):
-    """out += the quadratic through the three samples hist[0..2] (at times[0..2]) at time t."""
+@njit(inline="always", **JIT_OPTIONS)
+def _lagrange3(times, t):
+    """The weights at time t of the quadratic through samples at times[0..2]."""
     t0 = times[0]
     t1 = times[1]
     t2 = times[2]
     l0 = (t - t1) * (t - t2) / ((t0 - t1) * (t0 - t2))
     l1 = (t - t0) * (t - t2) / ((t1 - t0) * (t1 - t2))
     l2 = (t - t0) * (t - t1) / ((t2 - t0) * (t2 - t1))
+    return l0, l1, l2
+
+
+@njit(**JIT_OPTIONS)
+def _extrapolate(hist, times, t, out):
+    """out += the quadratic through the three samples hist[0..2] (at times[0..2]) at time t."""
+    l0, l1, l2 = _lagrange3(times, t)
     for p in range(out.shape[0]):
         for d in range(3):
             out[p, d] += l0 * hist[0, p, d] + l1 * hist[1, p, d] + l2 * hist[2, p, d]
@@ -338,20 +345,6 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
     fast_buf = np.empty(far_buf.shape[0])
     slow_buf = np.empty(far_buf.shape[0])
     vs_col = np.empty((kh, 3))
-    vb_body = np.empty((ph, 3, kh))
-    verts_b = np.empty((nx + 1, ny + 1, 3))
-    colloc_b = np.empty((k_tot, 3))
-    normals_b = np.empty((k_tot, 3))
-    areas_b = np.empty(k_tot)
-    load_pts_b = np.empty((k_tot, 3))
-    load_normals_b = np.empty((k_tot, 3))
-    r_cross_b = np.empty((k_tot, 3))
-    bn_theta_b = np.empty(k_tot)
-    bn_q_b = np.empty((k_tot, n_dof))
-    seg_b = np.empty((7, n_seg))
-    mids_bh = np.empty((ph, 3))
-    col_bh = np.empty((kh, 3))
-    nrm_bh = np.empty((kh, 3))
     vs_mid = np.empty((ph, 3))
     zeros_g = np.zeros((nx, ny))
     starts = np.empty(cap + 3, dtype=np.int64)
@@ -425,7 +418,12 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
                              verts, colloc, normals, areas, load_pts, load_normals, r_cross, bn_theta, bn_q)
             _gather(colloc, col_eval, col_h)
             _gather(normals, col_eval, nrm_h)
-            if bound_every <= 1 or gpass > 0 or not aic_sampled:
+            # the lattice's self-influence depends on the deflection only (the influence matrix is
+            # rotation-invariant, the bound induction rotates with theta): exact at every step, or
+            # sampled every bound_every steps and quadratic in time (body frame) between
+            sampled = bound_every > 1 and gpass == 0
+            exact = not sampled or bound_state[0] < 3 or bound_state[1] >= bound_every
+            if exact or not aic_sampled:
                 influence_matrix(verts, col_h, nrm_h, core2, aic_rows)
                 for p in range(kh):
                     for c in range(kh):
@@ -438,7 +436,7 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
                 for d in range(3):
                     mids[s, d] = 0.5 * (seg[d, s] + seg[3 + d, s])
             _gather(mids, mid_eval, mids_h)
-            if bound_every <= 1:
+            if exact:
                 ring_induction_matrix(mids_h, seg, ring_seg, ring_sign, core2, vb_full)
                 for p in range(ph):
                     for d in range(3):
@@ -446,69 +444,42 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
                             vb_half[p, d, c] = 0.0
                         for r in range(k_tot):
                             vb_half[p, d, col_src[r]] += vb_full[p, d, r]
-            elif gpass == 0:
-                # the bound induction depends on the deflection only (in the body frame): sampled
-                # every bound_every steps, quadratic in time between, rotated by theta
+            if sampled:
                 t_now_b = t_clock[0] + dt
-                if bound_state[0] < 3 or bound_state[1] >= bound_every:
-                    lattice_geometry(1.0, 0.0, x_vert, y_vert, x_col, y_mid, x_load, dx_panel, dy, w, n_col,
-                                     verts_b, colloc_b, normals_b, areas_b, load_pts_b, load_normals_b,
-                                     r_cross_b, bn_theta_b, bn_q_b)
-                    lattice_segments(verts_b, zeros_g, seg_b)
-                    for q_ in range(ph):
-                        s_ = mid_eval[q_]
-                        for d in range(3):
-                            mids_bh[q_, d] = 0.5 * (seg_b[d, s_] + seg_b[3 + d, s_])
-                    ring_induction_matrix(mids_bh, seg_b, ring_seg, ring_sign, core2, vb_full)
+                if exact:  # a new sample: the bound induction rotated back into the body frame
                     for m in range(2):
                         bound_t[m] = bound_t[m + 1]
                         bound_hist[m] = bound_hist[m + 1]
                         aic_hist[m] = aic_hist[m + 1]
-                    if aic_sampled:
-                        # the influence matrix too (normal velocities do not change under the rotation)
-                        _gather(colloc_b, col_eval, col_bh)
-                        _gather(normals_b, col_eval, nrm_bh)
-                        influence_matrix(verts_b, col_bh, nrm_bh, core2, aic_rows)
-                        for p in range(kh):
-                            for c in range(kh):
-                                aic_hist[2, p, c] = 0.0
-                            for r in range(k_tot):
-                                aic_hist[2, p, col_src[r]] += aic_rows[p, r]
-                        aic_h[:, :] = aic_hist[2]
                     for p in range(ph):
-                        for d in range(3):
-                            for c in range(kh):
-                                bound_hist[2, p, d, c] = 0.0
-                            for r in range(k_tot):
-                                bound_hist[2, p, d, col_src[r]] += vb_full[p, d, r]
+                        for c in range(kh):
+                            bx = vb_half[p, 0, c]
+                            bz = vb_half[p, 2, c]
+                            bound_hist[2, p, 0, c] = cos_t * bx - sin_t * bz
+                            bound_hist[2, p, 1, c] = vb_half[p, 1, c]
+                            bound_hist[2, p, 2, c] = sin_t * bx + cos_t * bz
+                    aic_hist[2] = aic_h
                     bound_t[2] = t_now_b
                     bound_state[0] = min(bound_state[0] + 1, 3)
                     bound_state[1] = 0
-                    vb_body[:, :, :] = bound_hist[2]
                 else:
-                    t0_ = bound_t[0]
-                    t1_ = bound_t[1]
-                    t2_ = bound_t[2]
-                    l0 = (t_now_b - t1_) * (t_now_b - t2_) / ((t0_ - t1_) * (t0_ - t2_))
-                    l1 = (t_now_b - t0_) * (t_now_b - t2_) / ((t1_ - t0_) * (t1_ - t2_))
-                    l2 = (t_now_b - t0_) * (t_now_b - t1_) / ((t2_ - t0_) * (t2_ - t1_))
+                    l0, l1, l2 = _lagrange3(bound_t, t_now_b)
                     for p in range(ph):
-                        for d in range(3):
-                            for c in range(kh):
-                                vb_body[p, d, c] = (l0 * bound_hist[0, p, d, c] + l1 * bound_hist[1, p, d, c]
-                                                    + l2 * bound_hist[2, p, d, c])
+                        for c in range(kh):
+                            bx = (l0 * bound_hist[0, p, 0, c] + l1 * bound_hist[1, p, 0, c]
+                                  + l2 * bound_hist[2, p, 0, c])
+                            by = (l0 * bound_hist[0, p, 1, c] + l1 * bound_hist[1, p, 1, c]
+                                  + l2 * bound_hist[2, p, 1, c])
+                            bz = (l0 * bound_hist[0, p, 2, c] + l1 * bound_hist[1, p, 2, c]
+                                  + l2 * bound_hist[2, p, 2, c])
+                            vb_half[p, 0, c] = cos_t * bx + sin_t * bz
+                            vb_half[p, 1, c] = by
+                            vb_half[p, 2, c] = -sin_t * bx + cos_t * bz
                     if aic_sampled:
                         for p in range(kh):
                             for c in range(kh):
                                 aic_h[p, c] = (l0 * aic_hist[0, p, c] + l1 * aic_hist[1, p, c]
                                                + l2 * aic_hist[2, p, c])
-                for p in range(ph):
-                    for c in range(kh):
-                        bx = vb_body[p, 0, c]
-                        bz = vb_body[p, 2, c]
-                        vb_half[p, 0, c] = cos_t * bx + sin_t * bz
-                        vb_half[p, 1, c] = vb_body[p, 1, c]
-                        vb_half[p, 2, c] = -sin_t * bx + cos_t * bz
             lu_factor(aic_h, piv)
             # wake velocity at the collocation points and the midpoints: the far wake once per
             # step (at the predictor's lattice), the segments touching the trailing edge every pass
