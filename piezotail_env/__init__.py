@@ -8,10 +8,11 @@
 """
 
 from piezotail_env._version import __version__
-from piezotail_env.config import PAPER_EI_N_M2, TailConfig
+from piezotail_env.config import DEFAULT_RHO_INFINITY, PAPER_EI_N_M2, TailConfig
 from piezotail_env.simulate import SimulationResult, default_time_step, simulate
 
 __all__ = [
+    "DEFAULT_RHO_INFINITY",
     "PAPER_EI_N_M2",
     "SimulationResult",
     "TailConfig",

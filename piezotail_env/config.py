@@ -16,7 +16,7 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any
 
-__all__ = ["TailConfig", "PAPER_EI_N_M2"]
+__all__ = ["TailConfig", "PAPER_EI_N_M2", "DEFAULT_RHO_INFINITY"]
 
 #: Bending stiffness quoted in the paper's text (section 3). It is eq. 18 evaluated about the
 #: geometric mid-thickness; eqs. 12-18 about the neutral axis give 0.0411 N m^2 (see docs/model.md).
@@ -59,6 +59,11 @@ def _check_bool(name: str, value: Any) -> None:
         raise ValueError(f"{name} must be True or False, got {value!r}")
 
 
+#: Default spectral radius at infinity of the generalized-alpha time integration
+#: (TailConfig.rho_infinity; the study is in docs/validation.md, "Numerical damping").
+DEFAULT_RHO_INFINITY = 0.9
+
+
 @dataclass(frozen=True)
 class TailConfig:
     """Geometry, materials, flow and discretisation of the unimorph tail.
@@ -95,6 +100,13 @@ class TailConfig:
         (relative change of q between Newton iterations).
     :param max_newton_iterations: iteration cap of the strongly coupled step; exceeding it raises
         :class:`piezotail_env.solvers.reference.ConvergenceError`.
+    :param rho_infinity: spectral radius at omega dt -> inf of the generalized-alpha time
+        integration (Chung & Hulbert 1993), in [0, 1]: 1 is the paper's average-acceleration
+        Newmark rule (eqs. 41-48, no numerical damping); below 1 the unresolved high beam modes
+        are damped by that factor per step, at second order in dt and with the least damping of
+        the resolved ones. The default stops the growth of the modes near the Nyquist frequency
+        that the trapezoidal rule leaves undamped and the fluid coupling destabilises
+        (docs/model.md, "Time integration").
     """
 
     chord_m: float = 0.090
@@ -121,6 +133,7 @@ class TailConfig:
     n_spanwise: int = 10
     newton_tolerance: float = 1e-8
     max_newton_iterations: int = 30
+    rho_infinity: float = DEFAULT_RHO_INFINITY
 
     # ------------------------------------------------------------------ validation
     def __post_init__(self) -> None:
@@ -153,6 +166,11 @@ class TailConfig:
         _check_int("n_spanwise", self.n_spanwise, 1, 200)
         _check_positive("newton_tolerance", self.newton_tolerance, upper=1e-2)
         _check_int("max_newton_iterations", self.max_newton_iterations, 1, 1000)
+        rho_inf = _check_finite("rho_infinity", self.rho_infinity)
+        if not 0.0 <= rho_inf <= 1.0:
+            raise ValueError(
+                f"rho_infinity must be in [0, 1] (1 = the paper's Newmark rule), got {self.rho_infinity!r}"
+            )
         x1 = _check_finite("electrode_start_m", self.electrode_start_m)
         if not 0.0 <= x1 < self.chord_m:
             raise ValueError(

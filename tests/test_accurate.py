@@ -86,20 +86,26 @@ def test_one_lattice_per_step_agrees_with_the_medium_fidelity(piezo, k):
     assert tr.newton_iterations.mean() < 2.5
 
 
-def test_an_acceleration_predictor_breaks_the_one_lattice_step():
+def test_an_acceleration_predictor_breaks_the_one_lattice_step_only_without_numerical_damping():
     """Why the lattice is built at a velocity-extrapolated predictor: the trapezoidal rule's
-    accelerations carry an undamped (-1)^n component, and a lattice frozen at the acceleration
-    predictor q_hat + dt^2/4 a^n puts it into the loads (mean thrust 22 % low at k = 6, measured)."""
-    cfg = pt.TailConfig()
-    dt = pt.default_time_step(cfg, cfg.frequency_hz(6.0))
-    good, _ = _last_cycle_means(AccurateSolver(cfg, 2e4, dt), cfg, 6.0, 8.0)
-    bad_solver = AccurateSolver(cfg, 2e4, dt)
-    bad_solver.extrapolation = 0.0
-    try:
-        bad, _ = _last_cycle_means(bad_solver, cfg, 6.0, 8.0)
-    except SolverError:
-        return  # it may also fail outright
-    assert abs(bad[0] - good[0]) > 0.1 * abs(good[0])
+    (rho_infinity = 1) accelerations carry an undamped (-1)^n component, and a lattice frozen at
+    the acceleration predictor q_hat + dt^2/4 a^n puts it into the loads (mean thrust 22 % low at
+    k = 6, measured). Generalized-alpha damps that component, and the two predictors then agree."""
+    for rho_inf in (1.0, pt.DEFAULT_RHO_INFINITY):
+        cfg = pt.TailConfig(rho_infinity=rho_inf)
+        dt = pt.default_time_step(cfg, cfg.frequency_hz(6.0))
+        good, _ = _last_cycle_means(AccurateSolver(cfg, 2e4, dt), cfg, 6.0, 8.0)
+        bad_solver = AccurateSolver(cfg, 2e4, dt)
+        bad_solver.extrapolation = 0.0
+        if rho_inf == 1.0:
+            try:
+                bad, _ = _last_cycle_means(bad_solver, cfg, 6.0, 8.0)
+            except SolverError:
+                continue  # it may also fail outright
+            assert abs(bad[0] - good[0]) > 0.1 * abs(good[0])
+        else:
+            bad, _ = _last_cycle_means(bad_solver, cfg, 6.0, 8.0)
+            assert abs(bad[0] - good[0]) < 0.01 * abs(good[0])
 
 
 def test_accurate_solver_implements_the_protocol_and_validates_its_options():

@@ -128,6 +128,9 @@ BAD_VALUES = [
     ("newton_tolerance", math.nan),
     ("max_newton_iterations", 0),
     ("max_newton_iterations", 2.0),
+    ("rho_infinity", -0.1),
+    ("rho_infinity", 1.5),
+    ("rho_infinity", float("nan")),
 ]
 
 

@@ -54,11 +54,14 @@ def test_cli_reports_a_solver_failure_and_exits_nonzero():
 
 
 def test_env_on_a_soft_tail_terminates_with_the_penalty_and_bounded_rewards():
-    env = gym.make("PiezoTail-v0", config={"substrate_modulus_pa": 1e9}, failure_penalty=10.0)
+    # the bare substrate at 1e8 Pa (1/145 of Table 1's) is unstable at the larger commands; the
+    # 1e9 Pa tail of the issue diverged only through the trapezoidal rule's undamped high modes and
+    # now runs (numerical damping, docs/model.md "Time integration")
+    env = gym.make("PiezoTail-v0", config={"substrate_modulus_pa": 1e8, "piezo": False}, failure_penalty=10.0)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     rewards, failures = [], 0
-    for _ in range(300):
+    for _ in range(100):
         _, r, term, trunc, info = env.step(rng.uniform(-1, 1, 3).astype(np.float32))
         rewards.append(r)
         if term:

@@ -209,10 +209,14 @@ class AccurateSolver:
 
     def set_load_resistance(self, load_resistance_ohm: float) -> None:
         """Change R for the following steps (the circuit recursion's eta_1, eta_2, eq. 37)."""
-        self.integrator = NewmarkIntegrator(self.beam, load_resistance_ohm, self.dt)
+        self.integrator = NewmarkIntegrator(
+            self.beam, load_resistance_ohm, self.dt, rho_infinity=self.config.rho_infinity
+        )
         self._load_resistance = float(load_resistance_ohm)
         b = self.beam
         self._c_tot = np.ascontiguousarray(b.damping + self.integrator.electric_damping)
+        self._c_mech = np.ascontiguousarray(b.damping)
+        self._mass_inv = np.ascontiguousarray(np.linalg.inv(b.mass)) if b.n_dof else np.zeros((0, 0))
 
     def reset(self, theta_ddot0: float = 0.0) -> Trajectory:
         """Tail at rest and undeformed, fluid at rest (no wake), V = 0, at t = 0."""
@@ -254,6 +258,8 @@ class AccurateSolver:
         nd = self.beam.n_dof
         q, v, a = s.q.copy(), s.v.copy(), s.a.copy()
         volt = np.array([s.voltage])
+        forcing = np.zeros(nd) if s.forcing is None else s.forcing.copy()
+        pitch_rate = np.array([s.theta_dot])
         out = np.zeros((n_steps, N_OUT))
         q_hist = np.zeros((n_steps, nd))
         v_hist = np.zeros((n_steps, nd))
@@ -276,7 +282,9 @@ class AccurateSolver:
             self._slow_col, self._slow_mid, self._slow_t, self._slow_state, self._t_clock,
             self.bound_every, self.sample_influence_matrix,
             self._bound_hist, self._aic_hist, self._bound_t, self._bound_state,
+            float(integ.alpha_m), float(integ.alpha_f), self._c_mech, self._mass_inv,
             q, v, a, self._v_prev, volt, self._g0, self._g1, self._lines, self._wgam, self._head_count,
+            forcing, pitch_rate,
             out, q_hist, v_hist,
         )  # fmt: skip
         if status != STATUS_OK:
@@ -289,7 +297,9 @@ class AccurateSolver:
         check_physical(q_hist, v_hist, out, cfg.chord_m, scale, self.step_index + 1, s.t, self.dt)
         self._dt_prev = self.dt
         self.step_index += n_steps
-        self.state = BeamState(s.t + n_steps * self.dt, q, v, a, float(volt[0]))
+        self.state = BeamState(
+            s.t + n_steps * self.dt, q, v, a, float(volt[0]), forcing, float(pitch_rate[0])
+        )
         return Trajectory(
             q=q_hist, v=v_hist, voltage=out[:, 5], root_torque=out[:, 4], thrust=out[:, 0],
             lateral_force=out[:, 1], input_power=out[:, 2], fluid_power=out[:, 3],

@@ -45,8 +45,10 @@ from piezotail_env.fluid.uvlm.kernels import (
     wake_segments,
 )
 from piezotail_env.structure.newmark_kernels import (
+    balance_residual,
     circuit_history,
     circuit_voltage,
+    equilibrium_acceleration,
     lu_factor,
     lu_solve,
     root_torque,
@@ -298,7 +300,9 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
     slow_col, slow_mid, slow_t, slow_state, t_clock,  # its samples (3, ., 3), times, [count, age], t
     bound_every, aic_sampled, bound_hist, aic_hist, bound_t, bound_state,  # the lattice's self-
                                                 # influence (body frame) sampled every n steps
+    alpha_m, alpha_f, c_mech, mass_inv,         # generalized-alpha (0, 0 = trapezoidal), C, M^-1
     q, v, a, v_prev, volt, g0, g1, lines, wgam, head_count,  # state, advanced in place
+    forcing, pitch_rate,                        # theta_tt f_theta + F, theta_t at level n (alpha)
     out, q_out, v_out,                          # (n_steps, N_OUT), (n_steps, n_dof) x 2
 ):
     """Advance ``len(theta)`` steps; returns (status, step index of a failure or -1)."""
@@ -376,6 +380,13 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
     g_prev = np.empty(n_dof)
     f_k = np.empty(n_dof)
     kq = np.empty(n_dof)
+    # Newmark's parameters of generalized-alpha (1/4 and 1/2 at alpha_m = alpha_f = 0;
+    # structure/newmark.py) and the balance's old-level terms
+    nm_gamma = 0.5 - alpha_m + alpha_f
+    nm_beta = 0.25 * (1.0 - alpha_m + alpha_f) * (1.0 - alpha_m + alpha_f)
+    damped = alpha_m != 0.0 or alpha_f != 0.0
+    r_old = np.zeros(n_dof)
+    a_eq = np.zeros(n_dof)
     for step in range(theta.shape[0]):
         # BDF2 coefficients for the steps h0 (previous) and dt (this one), omega = dt / h0
         om = dt / (dt_prev if step == 0 else dt)
@@ -391,8 +402,8 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
         z2 = cos_t
         # 1. predictor
         for d in range(n_dof):
-            q_hat[d] = q[d] + dt * v[d] + 0.25 * dt * dt * a[d]
-            v_hat[d] = v[d] + 0.5 * dt * a[d]
+            q_hat[d] = q[d] + dt * v[d] + (0.5 - nm_beta) * dt * dt * a[d]
+            v_hat[d] = v[d] + (1.0 - nm_gamma) * dt * a[d]
             # predictor from the (smooth) velocities: v* = v^n + e (v^n - v^{n-1}), q* = q^n +
             # dt/2 (v^n + v*), the trapezoidal q-update; the trapezoidal rule's accelerations carry
             # an undamped (-1)^n component and make a poor predictor
@@ -401,8 +412,8 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
                 q_star[d] = q[d] + 0.5 * dt * (v[d] + v_pred)
                 v_it[d] = v_pred
             else:
-                q_star[d] = q_hat[d] + 0.25 * dt * dt * a[d]
-                v_it[d] = v_hat[d] + 0.5 * dt * a[d]
+                q_star[d] = q_hat[d] + nm_beta * dt * dt * a[d]
+                v_it[d] = v_hat[d] + nm_gamma * dt * a[d]
             q_it[d] = q_star[d]
         for gpass in range(geometry_passes):
             if gpass > 0:  # rebuild the lattice at the converged iterate
@@ -586,7 +597,8 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
                 kq[i] = 0.0
                 for j in range(n_dof):
                     kk = k_bend[i, j] + thd * thd * k_geo[i, j] + k_a[i, j]
-                    smat[i, j] = mass[i, j] + 0.5 * dt * (c_tot[i, j] + c_a[i, j]) + 0.25 * dt * dt * kk
+                    smat[i, j] = (1.0 - alpha_m) * mass[i, j] + (1.0 - alpha_f) * (
+                        nm_gamma * dt * (c_tot[i, j] + c_a[i, j]) + nm_beta * dt * dt * kk)
                     kq[i] += k_a[i, j] * q_star[j]
             if n_dof:
                 lu_factor(smat, spiv)
@@ -601,7 +613,15 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
                     acc -= (c_tot[i, j] + c_a[i, j]) * v_hat[j] + kk * q_hat[j]
                 if has_circuit:
                     acc += circuit_history(volt[0], bv0, theta_c, eta1, eta2) * bvec[i]
-                rhs0[i] = acc + kq[i]
+                rhs0[i] = (1.0 - alpha_f) * (acc + kq[i])
+            if damped:  # the old level's share of the balance: - alpha_f R^n - alpha_m M a^n
+                balance_residual(q, v, volt[0], forcing, c_mech, k_bend, k_geo, pitch_rate[0], theta_c, bvec,
+                                 has_circuit, r_old)
+                for i in range(n_dof):
+                    acc = -alpha_f * r_old[i]
+                    for j in range(n_dof):
+                        acc -= alpha_m * mass[i, j] * a[j]
+                    rhs0[i] += acc
             iters = 0
             residual = math.inf
             have_prev = False
@@ -619,16 +639,16 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
                     residual = 0.0
                     break
                 for i in range(n_dof):
-                    acc = rhs0[i] + gen[i]
+                    acc = gen[i]
                     for j in range(n_dof):
                         acc += c_a[i, j] * v_it[j]
-                    a1[i] = acc
+                    a1[i] = rhs0[i] + (1.0 - alpha_f) * acc
                 lu_solve(smat, spiv, a1)
                 num = 0.0
                 den = 0.0
                 for d in range(n_dof):
-                    q1[d] = q_hat[d] + 0.25 * dt * dt * a1[d]
-                    v1[d] = v_hat[d] + 0.5 * dt * a1[d]
+                    q1[d] = q_hat[d] + nm_beta * dt * dt * a1[d]
+                    v1[d] = v_hat[d] + nm_gamma * dt * a1[d]
                     f_k[d] = q1[d] - q_it[d]
                     num += f_k[d] * f_k[d]
                     den += q1[d] * q1[d]
@@ -653,13 +673,19 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
                     g_prev[d] = q1[d]
                     f_prev[d] = f_k[d]
                     q_it[d] = qn
-                    v_it[d] = v_hat[d] + (2.0 / dt) * (qn - q_hat[d])
+                    v_it[d] = v_hat[d] + (nm_gamma / (nm_beta * dt)) * (qn - q_hat[d])
                 have_prev = True
         if not math.isfinite(residual) or not math.isfinite(tot[0]):
             return STATUS_NONFINITE, step
         if residual > tol:
             return STATUS_CONVERGENCE, step
         # 5. accept: circuit, root torque, wake, history
+        for i in range(n_dof):  # the level's forcing: theta_tt f_theta + the linearised load
+            acc = thdd * f_theta[i] + gen[i]
+            for j in range(n_dof):
+                acc += c_a[i, j] * (v_it[j] - v1[j]) - k_a[i, j] * (q1[j] - q_star[j])
+            forcing[i] = acc
+        pitch_rate[0] = thd
         if n_dof:
             bv1 = 0.0
             for d in range(n_dof):
@@ -670,8 +696,15 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
                 q[d] = q1[d]
                 v[d] = v1[d]
                 a[d] = a1[d]
-        # root torque (NewmarkIntegrator.root_torque) minus the fluid moment M_y
-        torque = root_torque(q, v, a, k_geo, f_theta, rot_inertia, thd, thdd) - tot[2]
+        # root torque (NewmarkIntegrator.root_torque, with the acceleration that balances eq. 38
+        # at this level) minus the fluid moment M_y
+        if damped:
+            balance_residual(q, v, volt[0], forcing, c_mech, k_bend, k_geo, thd, theta_c, bvec, has_circuit,
+                             r_old)
+            equilibrium_acceleration(mass_inv, r_old, a_eq)
+            torque = root_torque(q, v, a_eq, k_geo, f_theta, rot_inertia, thd, thdd) - tot[2]
+        else:
+            torque = root_torque(q, v, a, k_geo, f_theta, rot_inertia, thd, thdd) - tot[2]
         # prescribed wake: every line moves U dt; the trailing leg line is shed
         for m in range(count):
             slot = (head - m + cap) % cap

@@ -77,7 +77,9 @@ class FastCoupledSolver:
 
     def set_load_resistance(self, load_resistance_ohm: float) -> None:
         """Change R for the following steps (rebuilds the 16 x 16 effective matrices)."""
-        self.integrator = NewmarkIntegrator(self.beam, load_resistance_ohm, self.dt)
+        self.integrator = NewmarkIntegrator(
+            self.beam, load_resistance_ohm, self.dt, rho_infinity=self.config.rho_infinity
+        )
         ops, beam, dt = self.ops, self.beam, self.dt
         n = beam.n_dof
         self.k_a = -ops.p_gen @ ops.z_q if n else np.zeros((0, 0))
@@ -85,7 +87,10 @@ class FastCoupledSolver:
         if n:
             self._c_tot = np.ascontiguousarray(beam.damping + self.integrator.electric_damping + self.c_a)
             self._k_tot0 = np.ascontiguousarray(beam.stiffness_bending + self.k_a)
-            s0 = beam.mass + 0.5 * dt * self._c_tot + 0.25 * dt * dt * self._k_tot0
+            integ = self.integrator  # generalized-alpha's effective matrix less its theta_t^2 K_G part
+            s0 = (1.0 - integ.alpha_m) * beam.mass + (1.0 - integ.alpha_f) * (
+                integ.gamma * dt * self._c_tot + integ.beta * dt * dt * self._k_tot0
+            )
             self._s0 = np.ascontiguousarray(s0)
             self._pz_theta = ops.p_gen @ ops.g_theta
             self._pz_thetad = ops.p_gen @ ops.g_thetad
@@ -93,6 +98,12 @@ class FastCoupledSolver:
             z = np.zeros((0, 0))
             self._c_tot = self._k_tot0 = self._s0 = z
             self._pz_theta = self._pz_thetad = np.zeros(0)
+        self._c_mech = np.ascontiguousarray(beam.damping)
+        self._mass = np.ascontiguousarray(beam.mass)
+        self._mass_inv = np.ascontiguousarray(np.linalg.inv(beam.mass)) if n else np.zeros((0, 0))
+        self._k_bend = np.ascontiguousarray(beam.stiffness_bending)
+        self._c_a_c = np.ascontiguousarray(self.c_a)
+        self._k_a_c = np.ascontiguousarray(self.k_a)
 
     # ------------------------------------------------------------------ state
     def reset(self, theta_ddot0: float = 0.0) -> Trajectory:
@@ -127,6 +138,8 @@ class FastCoupledSolver:
         s = self.state
         q, v, a = s.q.copy(), s.v.copy(), s.a.copy()
         volt = np.array([s.voltage])
+        forcing = np.zeros(nd) if s.forcing is None else s.forcing.copy()
+        pitch_rate = np.array([s.theta_dot])
         if not hasattr(self, "_work") or self._work[0].shape[0] != nd:
             k = ops.n_panels
             self._work = (
@@ -150,13 +163,17 @@ class FastCoupledSolver:
             ops.group_start, ops.group_centre, ops.wake_half_a, ops.wake_half_b,
             ops.vb, ops.span_len, ops.x_span, ops.n_span, ops.area, ops.x_load, ops.n_load, ops.dn_load,
             ops.rho, ops.speed, float(beam.rotary_inertia),
-            q, v, a, volt, g0, g1, self.gw, self.head,
+            float(integ.alpha_m), float(integ.alpha_f), self._mass, self._mass_inv,
+            self._c_mech, self._k_bend, self._c_a_c, self._k_a_c,
+            q, v, a, volt, forcing, pitch_rate, g0, g1, self.gw, self.head,
             *self._work, out, q_hist, v_hist,
         )  # fmt: skip
         self.g0, self.g1 = g0, g1
         self.last_circulation = g0.copy()
         self.step_index += n_steps
-        self.state = BeamState(s.t + n_steps * self.dt, q, v, a, float(volt[0]))
+        self.state = BeamState(
+            s.t + n_steps * self.dt, q, v, a, float(volt[0]), forcing, float(pitch_rate[0])
+        )
         cfg = self.config
         scale = cfg.freestream_speed_m_s + cfg.chord_m * float(np.abs(theta_dot).max(initial=0.0))
         check_physical(q_hist, v_hist, out, cfg.chord_m, scale, self.step_index - n_steps + 1, s.t, self.dt)

@@ -12,8 +12,10 @@ from numba import njit
 
 from piezotail_env.jit import JIT_OPTIONS
 from piezotail_env.structure.newmark_kernels import (
+    balance_residual,
     circuit_history,
     circuit_voltage,
+    equilibrium_acceleration,
     lu_factor,
     lu_solve,
     root_torque,
@@ -38,7 +40,10 @@ def run_interval(  # noqa: C901 - numba kernel: one flat loop nest on purpose (n
     wake_a, wake_b,                        # (ng, nyh, 2Kh): [A0^-1 W ; Vw] fit per group, half span
     vb, span_len, x_span, n_span, area, x_load, n_load, dn_load,  # load operators
     rho, speed, rot_inertia,
+    alpha_m, alpha_f, mass, mass_inv,      # generalized-alpha (0, 0 = trapezoidal), M, M^-1
+    c_mech, k_bend, c_a, k_a,              # C, K_E, the fluid's C_a, K_a
     q, v, a, volt,                         # beam state (in/out), volt (1,)
+    forcing, pitch_rate,                   # theta_tt f_theta + F, theta_t at level n (in/out, alpha)
     g0, g1, gw, head,                      # Gamma^n, Gamma^{n-1}, wake ring buffer (cap, ny), head (1,)
     w_rhs, w_s, w_x, w_cn, w_gam, w_wk, w_qh, w_vh, w_wkh,  # work arrays
     out, q_out, v_out,                     # (n_steps, N_OUT), (n_steps, n_dof) x 2
@@ -55,6 +60,14 @@ def run_interval(  # noqa: C901 - numba kernel: one flat loop nest on purpose (n
     n_steps = theta.shape[0]
     nd = q.shape[0]
     w_piv = np.empty(nd, dtype=np.int64)  # pivots of the effective matrix (one small array per call)
+    w_f = np.empty(nd)  # theta_tt f_theta + the fluid load's state-independent part
+    # Newmark's parameters of generalized-alpha (1/4 and 1/2 at alpha_m = alpha_f = 0;
+    # structure/newmark.py) and the balance's old-level terms
+    nm_gamma = 0.5 - alpha_m + alpha_f
+    nm_beta = 0.25 * (1.0 - alpha_m + alpha_f) * (1.0 - alpha_m + alpha_f)
+    damped = alpha_m != 0.0 or alpha_f != 0.0
+    r_old = np.zeros(nd)
+    a_eq = np.zeros(nd)
     kk = g0.shape[0]
     cap = gw.shape[0]
     ny = gw.shape[1]
@@ -99,8 +112,8 @@ def run_interval(  # noqa: C901 - numba kernel: one flat loop nest on purpose (n
         # Newmark step with the fluid folded in
         if nd > 0:
             for i in range(nd):
-                w_qh[i] = q[i] + dt * v[i] + 0.25 * dt * dt * a[i]
-                w_vh[i] = v[i] + 0.5 * dt * a[i]
+                w_qh[i] = q[i] + dt * v[i] + (0.5 - nm_beta) * dt * dt * a[i]
+                w_vh[i] = v[i] + (1.0 - nm_gamma) * dt * a[i]
             thd2 = thd * thd
             for i in range(nd):
                 acc = thdd * f_theta[i]
@@ -108,11 +121,12 @@ def run_interval(  # noqa: C901 - numba kernel: one flat loop nest on purpose (n
                 acc += th * pz_theta[i] + thd * pz_thetad[i]
                 for r in range(kk):
                     acc += -pz_wake[i, r] * w_wk[r] + q_hist[i, r] * (-4.0 * g0[r] + g1[r])
+                w_f[i] = acc
                 for j in range(nd):
                     acc -= c_tot[i, j] * w_vh[j] + (k_tot0[i, j] + thd2 * k_g[i, j]) * w_qh[j]
                 w_rhs[i] = acc
                 for j in range(nd):
-                    w_s[i, j] = s0[i, j] + 0.25 * dt * dt * thd2 * k_g[i, j]
+                    w_s[i, j] = s0[i, j] + (1.0 - alpha_f) * nm_beta * dt * dt * thd2 * k_g[i, j]
             if has_circuit:
                 bv0 = 0.0
                 for i in range(nd):
@@ -120,19 +134,35 @@ def run_interval(  # noqa: C901 - numba kernel: one flat loop nest on purpose (n
                 hist = circuit_history(volt[0], bv0, theta_c, eta1, eta2)
                 for i in range(nd):
                     w_rhs[i] += hist * bvec[i]
+            for i in range(nd):
+                w_rhs[i] *= 1.0 - alpha_f
+            if damped:  # the old level's share of the balance: - alpha_f R^n - alpha_m M a^n
+                balance_residual(q, v, volt[0], forcing, c_mech, k_bend, k_g, pitch_rate[0], theta_c, bvec,
+                                 has_circuit, r_old)
+                for i in range(nd):
+                    acc = -alpha_f * r_old[i]
+                    for j in range(nd):
+                        acc -= alpha_m * mass[i, j] * a[j]
+                    w_rhs[i] += acc
             lu_factor(w_s, w_piv)
             for i in range(nd):
                 w_x[i] = w_rhs[i]
             lu_solve(w_s, w_piv, w_x)
             bv = 0.0
             for i in range(nd):
-                bv += bvec[i] * (v[i] + w_vh[i] + 0.5 * dt * w_x[i])  # B . (v1 + v0)
+                bv += bvec[i] * (v[i] + w_vh[i] + nm_gamma * dt * w_x[i])  # B . (v1 + v0)
             for i in range(nd):
-                q[i] = w_qh[i] + 0.25 * dt * dt * w_x[i]
-                v[i] = w_vh[i] + 0.5 * dt * w_x[i]
+                q[i] = w_qh[i] + nm_beta * dt * dt * w_x[i]
+                v[i] = w_vh[i] + nm_gamma * dt * w_x[i]
                 a[i] = w_x[i]
             if has_circuit:
                 volt[0] = circuit_voltage(volt[0], bv, theta_c, eta1, eta2)
+            for i in range(nd):  # the level's forcing theta_tt f_theta + F, F = f - C_a v - K_a q
+                acc = w_f[i]
+                for j in range(nd):
+                    acc -= c_a[i, j] * v[j] + k_a[i, j] * q[j]
+                forcing[i] = acc
+        pitch_rate[0] = thd
         # circulation at the new level
         for r in range(kk):
             acc = w_cn[r]
@@ -179,8 +209,15 @@ def run_interval(  # noqa: C901 - numba kernel: one flat loop nest on purpose (n
                 fx -= f_z * slope
                 my -= x_load[i] * f_z
                 pfl -= f_z * vbody
-        # root torque (NewmarkIntegrator.root_torque) minus the fluid moment
-        torque = root_torque(q, v, a, k_g, f_theta, rot_inertia, thd, thdd)
+        # root torque (NewmarkIntegrator.root_torque, with the acceleration that balances eq. 38
+        # at this level) minus the fluid moment
+        if damped and nd > 0:
+            balance_residual(q, v, volt[0], forcing, c_mech, k_bend, k_g, thd, theta_c, bvec, has_circuit,
+                             r_old)
+            equilibrium_acceleration(mass_inv, r_old, a_eq)
+            torque = root_torque(q, v, a_eq, k_g, f_theta, rot_inertia, thd, thdd)
+        else:
+            torque = root_torque(q, v, a, k_g, f_theta, rot_inertia, thd, thdd)
         torque -= my
         out[st, 0] = -fx
         out[st, 1] = fz

@@ -98,7 +98,9 @@ class CoupledSolver:
         self.beam = build_beam(config)
         self.dt = float(dt)
         self.fluid = fluid
-        self.integrator = NewmarkIntegrator(self.beam, load_resistance_ohm, self.dt)
+        self.integrator = NewmarkIntegrator(
+            self.beam, load_resistance_ohm, self.dt, rho_infinity=self.config.rho_infinity
+        )
         self.uvlm: UVLMSolver | None = None
         self.jacobian: FluidJacobian | None = None
         if fluid == "uvlm":
@@ -133,7 +135,9 @@ class CoupledSolver:
 
     def set_load_resistance(self, load_resistance_ohm: float) -> None:
         """Change R for the following steps (the circuit recursion's eta_1, eta_2, eq. 37)."""
-        self.integrator = NewmarkIntegrator(self.beam, load_resistance_ohm, self.dt)
+        self.integrator = NewmarkIntegrator(
+            self.beam, load_resistance_ohm, self.dt, rho_infinity=self.config.rho_infinity
+        )
 
     @property
     def n_dof(self) -> int:
@@ -202,11 +206,11 @@ class CoupledSolver:
         cfg, dt, uv, jac = self.config, self.dt, self.uvlm, self.jacobian
         assert uv is not None and jac is not None  # step() calls this only with a UVLM
         n = self.beam.n_dof
-        # predictor: q_tt^{n+1} = q_tt^n; on the Newmark manifold v = v_hat + (2/dt)(q - q_hat)
-        q_hat = s0.q + dt * s0.v + 0.25 * dt * dt * s0.a
-        v_hat = s0.v + 0.5 * dt * s0.a
-        q_it = q_hat + 0.25 * dt * dt * s0.a
-        v_it = v_hat + 0.5 * dt * s0.a
+        # predictor: q_tt^{n+1} = q_tt^n; on the Newmark manifold v = v_hat + gamma/(beta dt)(q - q_hat)
+        integ = self.integrator
+        q_hat, v_hat = integ.predict(s0)
+        q_it = q_hat + integ.beta * dt * dt * s0.a
+        v_it = v_hat + integ.gamma * dt * s0.a
         g_prev = f_prev = None
         c_a: np.ndarray | None = None
         s1 = s0
@@ -254,7 +258,7 @@ class CoupledSolver:
                     q_next = s1.q - (float(df @ f_k) / den) * (s1.q - g_prev)
             g_prev, f_prev = s1.q, f_k
             q_it = q_next
-            v_it = v_hat + (2.0 / dt) * (q_it - q_hat)
+            v_it = integ.velocity(q_it, q_hat, v_hat)
         if not residual <= cfg.newton_tolerance:
             raise ConvergenceError(self.step_index, s0.t + dt, s1, residual)
         assert res is not None  # converged, so the loop ran (max_newton_iterations >= 1)

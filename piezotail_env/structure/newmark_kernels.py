@@ -10,7 +10,15 @@ from numba import njit
 
 from piezotail_env.jit import JIT_OPTIONS
 
-__all__ = ["circuit_history", "circuit_voltage", "lu_factor", "lu_solve", "root_torque"]
+__all__ = [
+    "balance_residual",
+    "circuit_history",
+    "circuit_voltage",
+    "equilibrium_acceleration",
+    "lu_factor",
+    "lu_solve",
+    "root_torque",
+]
 
 
 @njit(**JIT_OPTIONS)
@@ -92,3 +100,30 @@ def root_torque(q, v, a, k_geo, f_theta, rot_inertia, theta_dot, theta_ddot):
         qkv += q[i] * sv
         fa += f_theta[i] * a[i]
     return theta_ddot * (rot_inertia - qkq) - 2.0 * theta_dot * qkv - fa
+
+
+@njit(**JIT_OPTIONS)
+def balance_residual(q, v, volt, forcing, c_mech, k_bend, k_geo, theta_dot, theta_c, bvec, has_circuit, out):
+    """R = C v + K(theta_t) q + Theta V B - forcing at one level (the generalized-alpha balance of
+    ``structure.newmark``), written into ``out``."""
+    n = q.shape[0]
+    thd2 = theta_dot * theta_dot
+    for i in range(n):
+        acc = -forcing[i]
+        if has_circuit:
+            acc += theta_c * volt * bvec[i]
+        for j in range(n):
+            acc += c_mech[i, j] * v[j] + (k_bend[i, j] + thd2 * k_geo[i, j]) * q[j]
+        out[i] = acc
+
+
+@njit(**JIT_OPTIONS)
+def equilibrium_acceleration(mass_inv, residual, out):
+    """q_tt = -M^-1 R: the acceleration that satisfies eq. 38 at the level of R
+    (``NewmarkIntegrator.equilibrium_acceleration``)."""
+    n = residual.shape[0]
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc -= mass_inv[i, j] * residual[j]
+        out[i] = acc
