@@ -16,13 +16,15 @@ from piezotail_env.kinematics import PitchController
 from piezotail_env.solvers.base import Solver, SolverError, Trajectory
 from piezotail_env.solvers.registry import FIDELITIES, fidelity_info, make_solver
 from piezotail_env.tasks import TASKS, RewardScales, Task, make_task
-from piezotail_env.validation import check_nonnegative, check_range
+from piezotail_env.validation import check_count, check_nonnegative, check_range, check_real
 
 __all__ = ["FIDELITIES", "TASKS", "PiezoTailEnv"]
 
 #: The default fidelity of the environment.
 DEFAULT_FIDELITY = "fast"
 _OBS_CLIP = 10.0
+#: the keys ``reset(options=...)`` takes
+RESET_OPTIONS = ("initial_action",)
 
 
 def _as_config(config: TailConfig | dict | None) -> TailConfig:
@@ -127,7 +129,9 @@ class PiezoTailEnv(gym.Env):
       sample with a parabolic peak refinement (``piezotail_env.diagnostics``).
     """
 
-    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 4}
+    #: render_fps: one frame per env step in real time at the lowest frequency of the default range
+    #: (an instance sets it from its own range and cycles_per_step)
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 2}
 
     def __init__(
         self,
@@ -160,17 +164,10 @@ class PiezoTailEnv(gym.Env):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, "
                              f"got {render_mode!r}")  # fmt: skip
         config = _as_config(config)
-        for name, v, lo, hi in (("cycles_per_step", cycles_per_step, 0.25, 20.0),
-                                ("transition_cycles", transition_cycles, 0.0, 5.0),
-                                ("spin_up_cycles", spin_up_cycles, 0.0, 50.0)):  # fmt: skip
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (lo <= v <= hi):
-                raise ValueError(f"{name} must be a number in [{lo:g}, {hi:g}], got {v!r}")
-        if (
-            isinstance(steps_per_cycle, bool)
-            or not isinstance(steps_per_cycle, int)
-            or not 8 <= steps_per_cycle <= 1000
-        ):
-            raise ValueError(f"steps_per_cycle must be an integer in [8, 1000], got {steps_per_cycle!r}")
+        cycles_per_step = check_real("cycles_per_step", cycles_per_step, 0.25, 20.0)
+        transition_cycles = check_real("transition_cycles", transition_cycles, 0.0, 5.0)
+        spin_up_cycles = check_real("spin_up_cycles", spin_up_cycles, 0.0, 50.0)
+        steps_per_cycle = check_count("steps_per_cycle", steps_per_cycle, 8, 1000)
         if isinstance(task, Task):
             self.task = task
         else:
@@ -191,9 +188,8 @@ class PiezoTailEnv(gym.Env):
         self.flow_speed_range = None
         if flow_speed_range is not None:
             self.flow_speed_range = check_range("flow_speed_range", flow_speed_range, 0.01, 5.0)
-        if not (isinstance(harvest_reference_w, (int, float)) and harvest_reference_w > 0):
-            raise ValueError(f"harvest_reference_w must be > 0, got {harvest_reference_w!r}")
-        self.harvest_reference_w = float(harvest_reference_w)
+        #: scale of observation 8 and of the harvest reward (W): a finite power, 1 nW to 1 kW
+        self.harvest_reference_w = check_real("harvest_reference_w", harvest_reference_w, 1e-9, 1e3)
         self.failure_penalty = check_nonnegative("failure_penalty", failure_penalty)
         self.render_mode = render_mode
 
@@ -203,6 +199,7 @@ class PiezoTailEnv(gym.Env):
         self.metadata["render_fps"] = max(1, round(min(self.frequency_range_hz) / self.cycles_per_step))
         self._solver: Solver | None = None
         self._solver_key = None
+        self._failed: bool | None = None  # None until the first reset()
         self._last_stats: dict | None = None
         self._renderer = None
 
@@ -285,6 +282,11 @@ class PiezoTailEnv(gym.Env):
         return self._solver
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"options must be None or a dict, got {options!r}")
+        unknown = sorted(set(options or {}) - set(RESET_OPTIONS))
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; the options are {list(RESET_OPTIONS)}")
         super().reset(seed=seed)
         options = options or {}
         rng = self.np_random
@@ -294,8 +296,7 @@ class PiezoTailEnv(gym.Env):
         self.config = cfg
         solver = self._make_solver(cfg)
         if "initial_action" in options:
-            a0 = np.asarray(options["initial_action"], dtype=np.float64)
-            self._validate_action(a0)
+            a0 = self._validate_action(options["initial_action"])
         else:
             a0 = rng.uniform(-1.0, 1.0, size=3)
         amp, f, r = self.action_to_command(a0)
@@ -323,7 +324,10 @@ class PiezoTailEnv(gym.Env):
         return self.task.demand_coefficient()
 
     def _validate_action(self, action) -> np.ndarray:
-        a = np.asarray(action, dtype=np.float64)
+        raw = np.asarray(action)
+        if raw.dtype.kind not in "iuf":  # not bool, complex, strings or objects
+            raise ValueError(f"action must be an array of 3 real numbers, got dtype {raw.dtype} ({action!r})")
+        a = raw.astype(np.float64)
         if a.shape != (3,):
             raise ValueError(f"action must have shape (3,), got {a.shape}")
         if not np.all(np.isfinite(a)):
@@ -331,6 +335,8 @@ class PiezoTailEnv(gym.Env):
         return a
 
     def step(self, action):
+        if self._failed is None:
+            raise RuntimeError("PiezoTailEnv: call reset() before step()")
         a = self._validate_action(action)
         if self._failed:  # the solver failed (in the spin-up): end the episode, training goes on
             stats = {**self._zero_stats(), "solver_failed": True,

@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from piezotail_env.validation import check_nonnegative, check_range
+from piezotail_env.validation import check_nonnegative, check_range, is_integer
 
 __all__ = [
     "TASKS",
@@ -68,9 +68,11 @@ class Task:
         self.tracking_weight = check_nonnegative("tracking_weight", tracking_weight)
         self.thrust_demand_range = check_range("thrust_demand_range", thrust_demand_range, -5.0, 5.0)
         seg = demand_segment_steps
-        if (not isinstance(seg, (tuple, list)) or len(seg) != 2 or not all(isinstance(x, int) for x in seg)
-                or not 1 <= seg[0] <= seg[1]):  # fmt: skip
-            raise ValueError(f"demand_segment_steps must be a pair of integers 1 <= low <= high, got {seg!r}")
+        if (not isinstance(seg, (tuple, list)) or len(seg) != 2 or not all(is_integer(x) for x in seg)
+                or not 1 <= seg[0] <= seg[1] <= 10_000):  # fmt: skip
+            raise ValueError(
+                f"demand_segment_steps must be a pair of integers 1 <= low <= high <= 10000, got {seg!r}"
+            )
         self.demand_segment_steps = (int(seg[0]), int(seg[1]))
 
     def reset(self, rng: np.random.Generator) -> None:
