@@ -120,7 +120,10 @@ class PiezoTailEnv(gym.Env):
     ranges above, ``thrust_weight`` (1.0), ``harvest_weight`` (1.0), ``effort_weight`` (0.2),
     ``tracking_weight`` (4.0), ``thrust_demand_range`` ((0.1, 0.8), thrust coefficients),
     ``demand_segment_steps`` ((6, 16)), ``flow_speed_range`` (None = the config's U_inf),
-    ``harvest_reference_w`` (1e-2), ``failure_penalty`` (10.0), ``render_mode``.
+    ``harvest_reference_w`` (1e-2), ``failure_penalty`` (10.0), ``render_mode`` (None, "rgb_array":
+    ``render()`` returns the current frame; "rgb_array_list": the frames drawn during the steps
+    since the last call, the form ``gymnasium.wrappers.RecordVideo`` records; "human": a window),
+    ``render_frames_per_cycle`` (8: frames per flapping cycle in "rgb_array_list" and "human").
 
     ## Version History
     * v0: first version; ``fidelity="fast"`` is the default (the reference UVLM with
@@ -131,7 +134,7 @@ class PiezoTailEnv(gym.Env):
 
     #: render_fps: one frame per env step in real time at the lowest frequency of the default range
     #: (an instance sets it from its own range and cycles_per_step)
-    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 2}
+    metadata = {"render_modes": ["rgb_array", "rgb_array_list", "human"], "render_fps": 2}
 
     def __init__(
         self,
@@ -155,6 +158,7 @@ class PiezoTailEnv(gym.Env):
         harvest_reference_w: float = 1e-2,
         failure_penalty: float = 10.0,
         render_mode: str | None = None,
+        render_frames_per_cycle: int = 8,
     ) -> None:
         #: every cycle gets steps_per_cycle steps where the fidelity can vary its step
         self._variable_dt = fidelity_info(fidelity).variable_time_step
@@ -192,11 +196,19 @@ class PiezoTailEnv(gym.Env):
         self.harvest_reference_w = check_real("harvest_reference_w", harvest_reference_w, 1e-9, 1e3)
         self.failure_penalty = check_nonnegative("failure_penalty", failure_penalty)
         self.render_mode = render_mode
+        #: frames drawn per flapping cycle during a step (render_mode "rgb_array_list" or "human")
+        self.render_frames_per_cycle = check_count("render_frames_per_cycle", render_frames_per_cycle, 1, 100)
+        self._frames: list[np.ndarray] = []
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         self.observation_space = spaces.Box(-_OBS_CLIP, _OBS_CLIP, shape=(14,), dtype=np.float32)
         self.metadata = dict(self.metadata)
-        self.metadata["render_fps"] = max(1, round(min(self.frequency_range_hz) / self.cycles_per_step))
+        if render_mode in ("rgb_array_list", "human"):  # real time at the lowest frequency of the range
+            self.metadata["render_fps"] = max(
+                1, round(min(self.frequency_range_hz) * self.render_frames_per_cycle)
+            )
+        else:  # one frame per env step
+            self.metadata["render_fps"] = max(1, round(min(self.frequency_range_hz) / self.cycles_per_step))
         self._solver: Solver | None = None
         self._solver_key = None
         self._failed: bool | None = None  # None until the first reset()
@@ -309,6 +321,7 @@ class PiezoTailEnv(gym.Env):
         self._steps = 0
         self.task.reset(rng)
         self._failed = False
+        self._frames = []
         self._last_stats = None
         stats = self._advance(self.spin_up_cycles) if self.spin_up_cycles > 0 else self._zero_stats()
         if stats.get("solver_failed"):
@@ -361,8 +374,6 @@ class PiezoTailEnv(gym.Env):
         obs = self._observation(stats)
         info = self._info(stats, terms)
         info["thrust_demand_n"] = demand_c * self.thrust_reference_n
-        if self.render_mode == "human":
-            self.render()
         return obs, float(reward), False, False, info
 
     # ------------------------------------------------------------------ physics loop
@@ -387,7 +398,10 @@ class PiezoTailEnv(gym.Env):
         th, thd, thdd = ctrl.evaluate(t)
         theta_start = float(ctrl.evaluate(self._t)[0])
         try:
-            window = solver.advance(th, thd, thdd)
+            if self.render_mode in ("rgb_array_list", "human"):
+                window = self._advance_drawing(t, th, thd, thdd, cycles)
+            else:
+                window = solver.advance(th, thd, thdd)
         except (SolverError, FloatingPointError, ZeroDivisionError, np.linalg.LinAlgError) as exc:
             out = self._zero_stats()
             out["solver_failed"] = True
@@ -452,10 +466,24 @@ class PiezoTailEnv(gym.Env):
         return info
 
     # ------------------------------------------------------------------ rendering
-    def render(self):
-        if self.render_mode is None:
-            gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array' or 'human'")
-            return None
+    def _advance_drawing(self, t, th, thd, thdd, cycles: float) -> Trajectory:
+        """``solver.advance`` in ``render_frames_per_cycle`` chunks per cycle with a frame after each
+        (the same steps: the physics does not depend on the chunking)."""
+        n = t.shape[0]
+        n_frames = max(1, int(round(cycles * self.render_frames_per_cycle)))
+        bounds = np.unique(np.round(np.linspace(0, n, n_frames + 1)).astype(int))
+        parts = []
+        t_now = self._t
+        try:
+            for i0, i1 in zip(bounds[:-1], bounds[1:], strict=True):
+                parts.append(self._solver.advance(th[i0:i1], thd[i0:i1], thdd[i0:i1]))  # type: ignore[union-attr]
+                self._t = float(t[i1 - 1])  # the frame's time (restored below; _advance sets the end)
+                self._draw()
+        finally:
+            self._t = t_now
+        return Trajectory.concatenate(parts)
+
+    def _draw(self) -> None:
         from piezotail_env import render as _render  # lazy: headless training never loads it
 
         frame = _render.render_frame(self)
@@ -463,8 +491,26 @@ class PiezoTailEnv(gym.Env):
             if self._renderer is None:
                 self._renderer = _render.HumanWindow()
             self._renderer.show(frame)
+        else:
+            self._frames.append(frame)
+
+    def render(self):
+        """ "rgb_array": the current frame; "rgb_array_list": the frames drawn since the last call
+        (``render_frames_per_cycle`` per cycle of every step and of the spin-up); "human": shows the
+        current frame (steps draw theirs as they run)."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array', "
+                            "'rgb_array_list' or 'human'")  # fmt: skip
             return None
-        return frame
+        if self.render_mode == "rgb_array_list":
+            frames, self._frames = self._frames, []
+            return frames
+        if self.render_mode == "human":
+            self._draw()
+            return None
+        from piezotail_env import render as _render
+
+        return _render.render_frame(self)
 
     def close(self):
         if self._renderer is not None:

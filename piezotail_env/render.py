@@ -1,5 +1,7 @@
-"""Frames of ``PiezoTail-v0`` (``render_mode="rgb_array"`` / ``"human"``): a side view of the
-deformed tail and its wake, with the harvested power and the thrust. Imported lazily by the
+"""Frames of ``PiezoTail-v0`` (``render_mode="rgb_array"``, ``"rgb_array_list"``, ``"human"``): a side
+view of the deformed tail and its wake (every fidelity: the free or prescribed sheet of the
+nonlinear ones, the frozen planar sheet of the linear model), coloured by the circulation of the
+mid-span wake rings, with the command, the thrust and the harvested power. Imported lazily by the
 environment, so headless training never loads matplotlib."""
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ def render_frame(env, width: int = 640, height: int = 360) -> np.ndarray:
     ax = fig.add_axes([0.06, 0.12, 0.92, 0.72])
     solver = env.solver
     snapshot = solver.wake_snapshot() if solver is not None else None
+    x_right = 2.0
     if snapshot is not None and snapshot[0].shape[0]:
         gam, verts = snapshot
         j = verts.shape[1] // 2
@@ -47,11 +50,13 @@ def render_frame(env, width: int = 640, height: int = 360) -> np.ndarray:
         g = gam[:, min(j, gam.shape[1] - 1)]
         lim = max(float(np.max(np.abs(g))), 1e-12)
         ax.scatter(xs / c, zs / c, c=g, cmap="coolwarm", vmin=-lim, vmax=lim, s=6)
+        x_right = max(x_right, float(np.max(xs)) / c + 0.3)
+        fig.text(0.98, 0.95, "wake: mid-span ring circulation (red > 0, blue < 0)", fontsize=8, ha="right")
     xt, zt = _tail_line(env)
     ax.plot(xt / c, zt / c, color="k", lw=3)
     ax.plot([0], [0], "o", color="tab:red")
-    ax.set_xlim(-0.3, 6.5)
-    ax.set_ylim(-1.2, 1.2)
+    ax.set_xlim(-0.3, x_right)
+    ax.set_ylim(-0.8, 0.8)
     ax.set_aspect("equal")
     ax.set_xlabel("X / c (downstream)")
     ax.set_ylabel("Z / c")

@@ -124,8 +124,12 @@ def test_fast_solver_implements_the_solver_protocol():
         fs.advance(np.zeros(1), np.zeros(1), np.zeros(1))
     rec = fs.reset(0.0)
     assert len(rec) == 1 and rec.q.shape == (1, fs.n_dof)
-    assert fs.dt == dt and fs.wake_snapshot() is None
+    gam, verts = fs.wake_snapshot()  # the frozen planar wake: no rows after a reset
+    assert fs.dt == dt and gam.shape == (0, cfg.n_spanwise) and verts.shape == (1, cfg.n_spanwise + 1, 3)
     tr = fs.advance(np.array([0.01]), np.array([0.1]), np.array([0.0]))
+    gam, verts = fs.wake_snapshot()
+    assert gam.shape == (1, cfg.n_spanwise) and np.all(verts[:, :, 2] == 0.0)
+    np.testing.assert_allclose(np.diff(verts[:, 0, 0]), cfg.freestream_speed_m_s * dt)
     assert tr.newton_iterations[0] == 1 and fs.state.t == pytest.approx(dt)
     fs.set_load_resistance(1e6)
     assert fs.load_resistance_ohm == 1e6

@@ -19,6 +19,8 @@ import numpy as np
 
 from piezotail_env.config import TailConfig
 from piezotail_env.fluid.linear.operators import DEFAULT_WAKE_LUMPING, FastOperators, build_operators
+from piezotail_env.fluid.uvlm.lattice import build_stations
+from piezotail_env.fluid.uvlm.solver import DEFAULT_SHED_OFFSET, DEFAULT_TIP_INSET
 from piezotail_env.solvers.base import Trajectory, check_physical
 from piezotail_env.solvers.fast_kernel import N_OUT, run_interval
 from piezotail_env.structure.beam import build_beam
@@ -63,6 +65,12 @@ class FastCoupledSolver:
         self.ops = operators
         if abs(self.ops.dt - self.dt) > 1e-15 * self.dt:
             raise ValueError("operators were built for another dt")
+        opts = dict(uvlm_options or {})
+        st = build_stations(config, opts.get("shed_offset", DEFAULT_SHED_OFFSET) * config.freestream_speed_m_s
+                            * self.dt, opts.get("tip_inset", DEFAULT_TIP_INSET), True)  # fmt: skip
+        #: the planar frozen wake's line 0 (x of the last bound trailing leg) and span stations (m)
+        self._wake_x0 = float(st.x_vert[st.nx])
+        self._wake_y = np.asarray(st.y_vert, dtype=np.float64)
         self.state: BeamState | None = None
         self.step_index = 0
         self.set_load_resistance(load_resistance_ohm)
@@ -120,9 +128,21 @@ class FastCoupledSolver:
         out.root_torque[0] = self.integrator.root_torque(self.state, 0.0, theta_ddot0)
         return out
 
-    def wake_snapshot(self) -> None:
-        """None: the frozen planar wake has no geometry of its own."""
-        return None
+    def wake_snapshot(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(ring circulations (rows, Ny), vertex lines (rows + 1, Ny + 1, 3)), newest first: the
+        frozen planar wake, line m at x_TE + m U dt in the plane Z = 0 (docs/fast.md); None
+        before ``reset()``."""
+        if self.state is None:
+            return None
+        cap = self.ops.capacity
+        rows = min(self.step_index, cap)
+        slots = (self.head[0] - np.arange(rows) + cap) % cap
+        gam = self.gw[slots].copy()
+        verts = np.zeros((rows + 1, self._wake_y.size, 3))
+        x = self._wake_x0 + self.ops.speed * self.dt * np.arange(rows + 1)
+        verts[:, :, 0] = x[:, None]
+        verts[:, :, 1] = self._wake_y[None, :]
+        return gam, verts
 
     # ------------------------------------------------------------------ many steps in one call
     def advance(self, theta: np.ndarray, theta_dot: np.ndarray, theta_ddot: np.ndarray) -> Trajectory:
