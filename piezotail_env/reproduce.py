@@ -1,7 +1,7 @@
 """``piezotail reproduce``: the paper's figures 3-11 and Table 2 from one command.
 
 One sweep over reduced frequency k (bare and unimorph) and load resistance R (unimorph) feeds every
-figure; each figure is written as a PNG and a CSV (units in the column names) under ``out/``, with
+figure but fig. 4 (four runs of their own that keep the wake); each figure is written as a PNG and a CSV (units in the column names) under ``out/``, with
 ``reproduce.json`` holding the configuration, the grids and the run time. ``quick=True`` runs a
 reduced grid (the test suite uses it).
 """
@@ -47,6 +47,43 @@ def _cases(cfg: TailConfig, ks, rs, cycles: int, fluid: str) -> list[dict]:
         for r in sorted(set(rs) | {r_opt}):
             cases.append({**common, "piezo": True, "load_resistance_ohm": r, "is_r_opt": r == r_opt})
     return cases
+
+
+#: fig. 4's reduced frequencies (the paper's) and load
+FIG4_REDUCED_FREQUENCIES = (2.17, 3.8)
+FIG4_RESISTANCE_OHM = 2e4
+
+
+def _wake_figure(cfg: TailConfig, out: Path, cycles: int, workers, progress: bool, plt, save) -> None:
+    """Fig. 4: the wake's ring circulation over the sheet (downstream distance x span), bare vs
+    unimorph at k = 2.17 and 3.8, R = 20 kOhm, after ``cycles`` periods (reference fidelity);
+    PNG of four surface plots and a long-format CSV."""
+    cases = [{"piezo": piezo, "frequency_hz": cfg.frequency_hz(k), "pitch_amplitude_deg": 8.0,
+              "load_resistance_ohm": FIG4_RESISTANCE_OHM, "cycles": cycles, "fluid": "uvlm"}
+             for k in FIG4_REDUCED_FREQUENCIES for piezo in (False, True)]  # fmt: skip
+    rows = run_sweep(cases, workers=workers, progress=progress, histories=("time_s",), desc="fig. 4 wakes")
+    fig = plt.figure(figsize=(11, 8))
+    table = []
+    for i, (case, row) in enumerate(zip(cases, rows, strict=True)):
+        if "wake_circulation_m2_s" not in row:
+            continue
+        gam = np.asarray(row["wake_circulation_m2_s"])
+        verts = np.asarray(row["wake_vertices_m"])
+        x = 0.25 * (verts[1:, 1:, 0] + verts[1:, :-1, 0] + verts[:-1, 1:, 0] + verts[:-1, :-1, 0])
+        y = 0.25 * (verts[1:, 1:, 1] + verts[1:, :-1, 1] + verts[:-1, 1:, 1] + verts[:-1, :-1, 1])
+        x_te = x - cfg.chord_m
+        ax = fig.add_subplot(2, 2, i + 1, projection="3d")
+        ax.plot_surface(x_te / cfg.chord_m, y / cfg.span_m, gam, cmap="coolwarm", linewidth=0)
+        tail = "unimorph" if case["piezo"] else "bare"
+        k = cfg.reduced_frequency(case["frequency_hz"])
+        ax.set(xlabel="(X - c) / c", ylabel="Y / b", zlabel="Gamma (m^2/s)", title=f"{tail}, k = {k:.2f}")
+        for (m, j), g in np.ndenumerate(gam):
+            table.append([tail, k, m, j, x[m, j], y[m, j], g])
+    fig.suptitle(f"fig. 4: wake ring circulation after {cycles} periods (R = 20 kOhm, 8 deg)")
+    save(fig, "fig04_wake_circulation")
+    _write_csv(out / "fig04_wake_circulation.csv",
+               ["tail", "reduced_frequency", "ring_row_newest_first", "span_index", "x_m", "y_m",
+                "circulation_m2_s"], table)  # fmt: skip
 
 
 def _write_csv(path: Path, header: list[str], rows: list[list]) -> None:
@@ -258,6 +295,10 @@ def reproduce(out: str | Path, quick: bool = False, workers: int | None = None, 
     _write_csv(out / "fig11_power_balance.csv",
                ["reduced_frequency", "load_resistance_ohm", "input_power_w", "propulsive_power_w",
                 "harvested_power_w"], rows11)  # fmt: skip
+
+    # ---- fig. 4: wake circulation of the bare and the unimorph tail at k = 2.17 and 3.8 (R = 2e4)
+    if fluid != "none":
+        _wake_figure(cfg, out, 4 if quick else 8, workers, progress, plt, save)
 
     # ---- Table 2: harvested power at 2 Hz and 6.7 Hz
     t2 = []

@@ -64,3 +64,32 @@ def test_record_video_writes_an_episode(tmp_path):
     env.close()
     videos = list(tmp_path.glob("tail-episode-0.mp4"))
     assert videos and videos[0].stat().st_size > 5_000
+
+
+def test_reproduce_draws_the_wake_circulation_of_fig_4(tmp_path):
+    import csv
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from piezotail_env.config import TailConfig
+    from piezotail_env.reproduce import FIG4_REDUCED_FREQUENCIES, _wake_figure
+
+    saved = []
+
+    def save(fig, name):
+        fig.savefig(tmp_path / f"{name}.png")
+        plt.close(fig)
+        saved.append(name)
+
+    _wake_figure(TailConfig(), tmp_path, 2, 1, False, plt, save)
+    assert (
+        saved == ["fig04_wake_circulation"]
+        and (tmp_path / "fig04_wake_circulation.png").stat().st_size > 10_000
+    )
+    rows = list(csv.DictReader(open(tmp_path / "fig04_wake_circulation.csv")))
+    panels = {(r["tail"], round(float(r["reduced_frequency"]), 2)) for r in rows}
+    assert panels == {(t, k) for t in ("bare", "unimorph") for k in FIG4_REDUCED_FREQUENCIES}
+    assert max(abs(float(r["circulation_m2_s"])) for r in rows) > 1e-4
