@@ -1,9 +1,10 @@
 """``piezotail reproduce``: the paper's figures 3-11 and Table 2 from one command.
 
 One sweep over reduced frequency k (bare and unimorph) and load resistance R (unimorph) feeds every
-figure but fig. 4 (four runs of their own that keep the wake); each figure is written as a PNG and a CSV (units in the column names) under ``out/``, with
-``reproduce.json`` holding the configuration, the grids and the run time. ``quick=True`` runs a
-reduced grid (the test suite uses it).
+figure but fig. 4 (four runs of their own that keep the wake); each figure is written as a PNG and
+a CSV (units in the column names) under ``out/``, with ``reproduce.json`` holding the
+configuration, the grids and the run time. ``quick=True`` runs a reduced grid (the test suite uses
+it).
 """
 
 from __future__ import annotations

@@ -39,6 +39,8 @@ __all__ = [
 
 #: Fewest time steps per pitch period of the default time step (docs/model.md, convergence study).
 MIN_STEPS_PER_PERIOD = 96
+#: The most time steps one simulate() call takes (the CLI's limit too).
+MAX_STEPS = 10_000_000
 #: Highest pitch frequency accepted (Hz). The default time step is converged to 0.5 % up to here.
 MAX_FREQUENCY_HZ = 25.0
 
@@ -387,6 +389,11 @@ def simulate(
     else:
         step = _check_real("dt", dt, 0.0, period / 4.0)
     n_steps = int(math.ceil(n_cycles * period / step - 1e-9))
+    if n_steps > MAX_STEPS:
+        raise ValueError(
+            f"the run would take {n_steps:,} time steps (cycles / (frequency_hz dt)), more than "
+            f"{MAX_STEPS:,}: lower cycles or raise frequency_hz or dt"
+        )
 
     if motion is None:
         motion = HarmonicPitch(math.radians(th0_deg), f, ramp_time_s=ramp * period)

@@ -50,6 +50,7 @@ __all__ = [
     "DEFAULT_WAKE_LENGTH_CHORDS",
     "DEFAULT_CORE_RADIUS_CHORDS",
     "DEFAULT_SHED_OFFSET",
+    "MAX_WAKE_ROWS",
     "DEFAULT_TIP_INSET",
 ]
 
@@ -59,6 +60,9 @@ DEFAULT_WAKE_LENGTH_CHORDS = 3.0
 DEFAULT_CORE_RADIUS_CHORDS = 1e-3
 #: Trailing leg of the last bound row (= first wake line) behind the trailing edge, in U dt.
 #: 0.5 centres each shed ring on the time its circulation belongs to (second order in dt).
+#: The most wake rows a solver holds (memory: the linear model keeps 2 K N_y doubles per row, 13 kB
+#: on the paper's lattice; the default step needs about 2,000 rows at 25 Hz).
+MAX_WAKE_ROWS = 50_000
 DEFAULT_SHED_OFFSET = 0.5
 #: Spanwise inset of the lattice from the tips, in panel spans (Hough's quarter-panel rule).
 DEFAULT_TIP_INSET = 0.25
@@ -165,6 +169,11 @@ class UVLMSolver:
         self.n_panels = self.nx * self.ny
         self.n_dof = self.stations.n_dof
         cap = max(1, math.ceil(self.wake_length_chords * cfg.chord_m / (self.speed * dt) - 1e-9))
+        if cap > MAX_WAKE_ROWS:
+            raise ValueError(
+                f"the wake would need {cap:,} rows (wake_length_chords * chord_m / (U dt)), more than "
+                f"{MAX_WAKE_ROWS:,}: raise dt (here {dt:.3g} s) or U, or shorten the wake"
+            )
         offset = float(self.stations.x_vert[self.nx] - self.stations.x_col[self.nx - 1])
         self.wake = WakeBuffer(cap, self.ny)
         self.wake_influence: WakeInfluence = (
