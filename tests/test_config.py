@@ -1,12 +1,15 @@
 """TailConfig: Table 1 defaults, derived quantities (eqs. 7, 12-19, 24, 30) and validation."""
 
 import dataclasses
+import json
 import math
+import re
 
 import numpy as np
 import pytest
 
 from piezotail_env import PAPER_EI_N_M2, TailConfig
+from piezotail_env.config import FIELD_RANGES, MAX_PANELS
 
 
 def test_defaults_are_table_1():
@@ -96,6 +99,79 @@ POSITIVE_FIELDS = [
     "fluid_density",
 ]
 
+#: Just outside each field's physical range (issue 17 item 5: there were no upper bounds; chord_m=1e300
+#: overflowed in simulate, freestream_speed_m_s=1e300 asked for an array too large, fluid_density=1e300
+#: gave a NaN summary with the fast model).
+OUT_OF_RANGE = [
+    ("chord_m", 5.01),
+    ("chord_m", 1e300),
+    ("chord_m", 0.99e-3),
+    ("chord_m", 1e-30),
+    ("span_m", 10.01),
+    ("span_m", 0.99e-3),
+    ("substrate_thickness_m", 0.0201),
+    ("substrate_thickness_m", 0.99e-6),
+    ("piezo_thickness_m", 0.0101),
+    ("piezo_thickness_m", 0.99e-7),
+    ("substrate_density_kg_m3", 25_001.0),
+    ("substrate_density_kg_m3", 0.99),
+    ("piezo_density_kg_m3", 25_001.0),
+    ("piezo_density_kg_m3", 0.99),
+    ("substrate_modulus_pa", 1.21e12),
+    ("substrate_modulus_pa", 999.0),
+    ("piezo_modulus_pa", 1.21e12),
+    ("piezo_modulus_pa", 999.0),
+    ("d31", -5.01e-9),
+    ("d31", 0.0),
+    ("e31", -50.1),
+    ("e31", 0.0),
+    ("permittivity_33s", 5.01e-7),
+    ("permittivity_33s", 8.8e-12),  # below the vacuum permittivity
+    ("freestream_speed_m_s", 50.1),
+    ("freestream_speed_m_s", 1e300),
+    ("freestream_speed_m_s", 0.99e-3),
+    ("fluid_density", 25_001.0),
+    ("fluid_density", 1e300),
+    ("fluid_density", 0.99e-3),
+    ("bending_stiffness_override_n_m2", 1.01e8),
+    ("damping_ratio", 1.01),
+    ("n_elements", 201),
+    ("n_chordwise", 101),
+    ("n_spanwise", 201),
+    ("newton_tolerance", 0.0101),
+    ("max_newton_iterations", 1001),
+    ("rho_infinity", 1.01),
+    ("electrode_start_m", 0.0901),
+    ("electrode_end_m", 0.0901),
+]
+
+#: Not real numbers, or not integers: bools (Python and NumPy), strings, complex, huge ints.
+BAD_TYPES = [
+    ("chord_m", True),
+    ("chord_m", np.bool_(True)),
+    ("chord_m", 0.09 + 0j),
+    ("chord_m", np.complex128(0.09)),
+    ("chord_m", np.str_("0.09")),
+    ("chord_m", 10**400),  # float() overflows: a ValueError, not an OverflowError
+    ("span_m", np.array([0.09])),
+    ("fluid_density", np.True_),
+    ("fluid_density", np.float64("nan")),
+    ("freestream_speed_m_s", np.float32("inf")),
+    ("d31", np.bool_(False)),
+    ("electrode_end_m", "0.05"),
+    ("electrode_start_m", np.bool_(False)),
+    ("bending_stiffness_override_n_m2", 1 + 0j),
+    ("damping_ratio", False),
+    ("rho_infinity", True),
+    ("n_elements", np.bool_(True)),
+    ("n_elements", np.float64(8.0)),
+    ("n_elements", np.str_("8")),
+    ("n_chordwise", np.int64(101)),
+    ("max_newton_iterations", 30 + 0j),
+    ("piezo", np.int64(1)),
+    ("rigid", 0.0),
+]
+
 BAD_VALUES = [
     *[(f, v) for f in POSITIVE_FIELDS for v in (0.0, -1.0, math.nan, math.inf, "1", None)],
     ("d31", 170e-12),
@@ -131,6 +207,8 @@ BAD_VALUES = [
     ("rho_infinity", -0.1),
     ("rho_infinity", 1.5),
     ("rho_infinity", float("nan")),
+    *OUT_OF_RANGE,
+    *BAD_TYPES,
 ]
 
 
@@ -139,10 +217,133 @@ def test_every_field_is_covered_by_the_bad_value_table():
     assert covered == {f.name for f in dataclasses.fields(TailConfig)}
 
 
+INT_RANGES = {
+    "n_elements": (1, 200),
+    "n_chordwise": (1, 100),
+    "n_spanwise": (1, 200),
+    "max_newton_iterations": (1, 1000),
+}
+
+
+def test_every_bounded_field_has_a_just_above_its_upper_bound_case():
+    """Each range's upper end (the chord for the electrodes) has an OUT_OF_RANGE entry just past it."""
+    hi = {name: rng.hi for name, rng in FIELD_RANGES.items()}
+    hi |= {name: r[1] for name, r in INT_RANGES.items()}
+    hi |= {"electrode_start_m": TailConfig().chord_m, "electrode_end_m": TailConfig().chord_m}
+    for name, upper in hi.items():
+        above = [v for f, v in OUT_OF_RANGE if f == name and v >= upper]
+        assert above, f"{name}: no value at or above its upper bound {upper:g}"
+        assert min(above) <= (upper + 0.02 * abs(upper) if upper else 0.0), f"{name}: not just above"
+
+
 @pytest.mark.parametrize(("name", "value"), BAD_VALUES)
 def test_bad_values_raise_naming_the_field(name, value):
-    with pytest.raises(ValueError, match=name):
+    with pytest.raises(ValueError, match=rf"^{re.escape(name)} "):
         TailConfig(**{name: value})
+
+
+@pytest.mark.parametrize(("name", "value"), OUT_OF_RANGE)
+def test_out_of_range_message_names_the_range(name, value):
+    with pytest.raises(ValueError) as info:
+        TailConfig(**{name: value})
+    message = str(info.value)
+    assert message.startswith(f"{name} must be")
+    if name in FIELD_RANGES:
+        assert f"in {FIELD_RANGES[name]}, got {value!r}" in message
+    assert "[" in message or "(" in message
+
+
+def test_message_format():
+    with pytest.raises(ValueError, match=re.escape("chord_m must be in [0.001, 5] m, got 1e+300")):
+        TailConfig(chord_m=1e300)
+    with pytest.raises(
+        ValueError, match=re.escape("fluid_density must be in [0.001, 25000] kg/m^3, got 1e+300")
+    ):
+        TailConfig(fluid_density=1e300)
+
+
+def test_range_ends_are_accepted():
+    """The closed end of every range is valid, and the neighbour of every open end."""
+    piezo_triple = ("d31", "e31", "piezo_modulus_pa")  # bound together by eq. 19, checked below
+    for name, rng in FIELD_RANGES.items():
+        if name in piezo_triple:
+            continue
+        lo = float(np.nextafter(rng.lo, rng.hi)) if rng.lo_open else rng.lo
+        hi = float(np.nextafter(rng.hi, rng.lo)) if rng.hi_open else rng.hi
+        for value in (lo, hi):
+            assert getattr(TailConfig(**{name: value}), name) == value
+    for e_p, d31 in ((1e10, -5e-9), (1.2e12, -4e-11), (1e3, -5e-9), (30.336e9, -1e-15)):
+        TailConfig(piezo_modulus_pa=e_p, d31=d31, e31=e_p * d31)
+    TailConfig(piezo_modulus_pa=1e10, d31=-5e-9, e31=-50.0)  # both piezoelectric constants at their ends
+    for name, (lo, hi) in INT_RANGES.items():
+        TailConfig(**{name: lo})
+        TailConfig(**{name: hi, **({"n_spanwise": 25} if name == "n_chordwise" else {"n_chordwise": 12})})
+    TailConfig(electrode_start_m=0.0899, electrode_end_m=0.09)
+
+
+def test_lattice_size_is_bounded_by_its_memory():
+    assert MAX_PANELS == 2500
+    TailConfig(n_chordwise=50, n_spanwise=50)
+    TailConfig(n_chordwise=100, n_spanwise=25)
+    with pytest.raises(ValueError, match=r"n_chordwise \* n_spanwise must be at most .*2500.* = 2550"):
+        TailConfig(n_chordwise=50, n_spanwise=51)
+    with pytest.raises(ValueError, match="n_chordwise \\* n_spanwise"):
+        TailConfig(n_chordwise=100, n_spanwise=200)  # each alone in range: 77 GB of operators
+
+
+def test_docstring_states_every_range():
+    doc = " ".join((TailConfig.__doc__ or "").split())
+    for name, rng in FIELD_RANGES.items():
+        block = doc.split(f":param {name}:")[1].split(":param ")[0]
+        assert str(rng) in block, (name, str(rng))
+    for name, (lo, hi) in INT_RANGES.items():
+        assert f"[{lo}, {hi}]" in doc.split(f":param {name}:")[1].split(":param ")[0], name
+
+
+NUMPY_SCALARS = [
+    ("chord_m", np.float32(0.09)),
+    ("span_m", np.float64(0.18)),
+    ("substrate_thickness_m", np.float16(0.0005)),
+    ("fluid_density", np.int64(1000)),
+    ("freestream_speed_m_s", np.float32(0.5)),
+    ("permittivity_33s", np.longdouble(12.653e-9)),
+    ("substrate_modulus_pa", np.int32(1_000_000_000)),
+    ("electrode_start_m", np.float64(0.01)),
+    ("electrode_end_m", np.float32(0.045)),
+    ("bending_stiffness_override_n_m2", np.float64(PAPER_EI_N_M2)),
+    ("damping_ratio", np.float32(0.02)),
+    ("newton_tolerance", np.float64(1e-10)),
+    ("rho_infinity", np.float64(1.0)),
+    ("rho_infinity", np.int8(1)),
+    ("n_elements", np.int64(8)),
+    ("n_chordwise", np.int32(4)),
+    ("n_spanwise", np.uint16(6)),
+    ("max_newton_iterations", np.int64(50)),
+    ("piezo", np.bool_(False)),
+    ("rigid", np.True_),
+]
+
+
+@pytest.mark.parametrize(("name", "value"), NUMPY_SCALARS)
+def test_numpy_scalars_are_accepted_and_stored_as_python_numbers(name, value):
+    """simulate() takes numpy scalars; TailConfig refused np.float32 and np.int64 (issue 17 item 5)."""
+    c = TailConfig(**{name: value})
+    stored = getattr(c, name)
+    kind = bool if name in ("piezo", "rigid") else (int if name in INT_RANGES else float)
+    assert type(stored) is kind
+    assert stored == kind(value)
+    json.dumps(c.to_dict())  # JSON-serialisable as documented
+    assert TailConfig(**c.to_dict()) == c
+
+
+def test_numpy_scalars_give_the_same_config_as_python_numbers():
+    a = TailConfig(
+        chord_m=np.float64(0.09), n_elements=np.int64(8), fluid_density=np.int64(1000), piezo=np.True_
+    )
+    assert a == TailConfig() and hash(a) == hash(TailConfig())
+    assert a.to_dict() == TailConfig().to_dict()
+    assert TailConfig(d31=np.float32(-170e-12)).d31 == float(np.float32(-170e-12))
+    assert TailConfig(fluid_density=1000).to_dict()["fluid_density"] == 1000.0
 
 
 def test_bare_beam_has_no_optimal_resistance():

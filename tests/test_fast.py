@@ -7,7 +7,12 @@ import pytest
 from naive import NaiveFastSolver
 
 import piezotail_env as pt
-from piezotail_env.fluid.linear.operators import DEFAULT_WAKE_LUMPING, FastOperators, build_operators
+from piezotail_env.fluid.linear.operators import (
+    DEFAULT_WAKE_LUMPING,
+    FastOperators,
+    OperatorCacheWarning,
+    build_operators,
+)
 from piezotail_env.fluid.uvlm import UVLMSolver
 from piezotail_env.fluid.uvlm.wake import wake_groups
 from piezotail_env.kinematics import HarmonicPitch
@@ -219,11 +224,13 @@ def test_operator_cache_roundtrip_and_corruption(tmp_path):
     raw = bytearray(files[0].read_bytes())
     raw[len(raw) // 2 : len(raw) // 2 + 64] = b"\x00" * 64
     files[0].write_bytes(bytes(raw))
-    again = build_operators(cfg, dt, opts, cache_dir=tmp_path)
+    with pytest.warns(OperatorCacheWarning):
+        again = build_operators(cfg, dt, opts, cache_dir=tmp_path)
     assert again.stations is not None  # rebuilt, not loaded
     assert np.array_equal(again.wake_op, built.wake_op)
     files[0].write_bytes(files[0].read_bytes()[:100])
-    assert build_operators(cfg, dt, opts, cache_dir=tmp_path).stations is not None
+    with pytest.warns(OperatorCacheWarning):
+        assert build_operators(cfg, dt, opts, cache_dir=tmp_path).stations is not None
     assert build_operators(cfg, dt, opts, cache_dir=tmp_path).stations is None  # the rewritten file
 
 

@@ -21,9 +21,12 @@ length, BDF2, midpoint unsteady term, force-free trailing legs) is exactly the r
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
+import uuid
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -39,12 +42,14 @@ __all__ = [
     "DEFAULT_WAKE_LUMPING",
     "OPERATOR_FORMAT",
     "FastOperators",
+    "OperatorCacheWarning",
     "build_operators",
     "operator_cache_key",
 ]
 
-#: Bump when the operators' definition changes: invalidates every on-disk cache file.
-OPERATOR_FORMAT = 2
+#: Bump when the operators' definition or the cache file's layout changes: invalidates every on-disk
+#: cache file (3: request, scalars and array names under the file's digest).
+OPERATOR_FORMAT = 3
 _SCALARS = (
     "speed",
     "rho",
@@ -204,27 +209,140 @@ def _fold_half(op: np.ndarray, nx: int, ny: int) -> np.ndarray:
     return np.ascontiguousarray(folded[..., :nyh].reshape(rows, nyh, 2 * nx * nyh))
 
 
-def operator_cache_key(
-    cfg: TailConfig, dt: float, uvlm_options: dict | None = None, wake_lumping: float = DEFAULT_WAKE_LUMPING
-) -> str:
-    """SHA-256 of everything the operators depend on: configuration, dt (exact bits), lattice
-    options, wake lumping, operator format and package version."""
-    payload = json.dumps(
+def _request_payload(cfg: TailConfig, dt: float, uvlm_options: dict | None, wake_lumping: float) -> str:
+    """Canonical JSON of everything the operators depend on (hashed by :func:`operator_cache_key`)."""
+    return json.dumps(
         {"cfg": cfg.to_dict(), "dt": float(dt).hex(), "opts": sorted((uvlm_options or {}).items()),
          "lumping": float(wake_lumping).hex(), "format": OPERATOR_FORMAT, "version": __version__},
         sort_keys=True, default=repr,
     )  # fmt: skip
-    return hashlib.sha256(payload.encode()).hexdigest()
 
 
-def _arrays_digest(arrays: dict) -> str:
+def operator_cache_key(
+    cfg: TailConfig, dt: float, uvlm_options: dict | None = None, wake_lumping: float = DEFAULT_WAKE_LUMPING
+) -> str:
+    """SHA-256 of everything the operators depend on: configuration (every field), dt (exact bits),
+    lattice options, wake lumping, operator format and package version."""
+    return hashlib.sha256(_request_payload(cfg, dt, uvlm_options, wake_lumping).encode()).hexdigest()
+
+
+class OperatorCacheWarning(RuntimeWarning):
+    """The operator cache could not be used (a file rejected and rebuilt, or not writable); the
+    operators returned are correct, built in memory."""
+
+
+def _file_digest(arrays: dict, meta: dict) -> str:
+    """SHA-256 of a cache file's content: every array (name, dtype, shape, bytes) and every metadata
+    field but the digest itself (key, request, scalars, array names)."""
     h = hashlib.sha256()
+    signed = {k: v for k, v in meta.items() if k != "digest"}
+    h.update(json.dumps(signed, sort_keys=True).encode())
     for name in sorted(arrays):
         a = np.ascontiguousarray(arrays[name])
-        h.update(name.encode())
+        h.update(b"\0" + name.encode() + b"\0")
         h.update(str(a.dtype).encode() + str(a.shape).encode())
         h.update(a.tobytes())
     return h.hexdigest()
+
+
+def _scalar(value: object) -> int | float:
+    if isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_)):
+        return int(value)
+    return float(value)  # type: ignore[arg-type]
+
+
+def _expected_scalars(cfg: TailConfig, dt: float, wake_lumping: float) -> dict[str, int | float]:
+    """The stored scalars that follow from the request alone (the others are checked via shapes)."""
+    nx, ny = cfg.n_chordwise, cfg.n_spanwise
+    return {"speed": float(cfg.freestream_speed_m_s), "rho": float(cfg.fluid_density), "dt": float(dt),
+            "nx": nx, "ny": ny, "n_panels": nx * ny, "n_half": (ny + 1) // 2,
+            "wake_lumping": float(wake_lumping)}  # fmt: skip
+
+
+def _shape_problems(data: dict, sc: dict) -> list[str]:
+    """Disagreements between the stored arrays' shapes and the stored scalars."""
+    k, n, cap, nx, ny = sc["n_panels"], sc["n_dof"], sc["capacity"], sc["nx"], sc["ny"]
+    ng, nh = sc["n_groups"], sc["n_half"]
+    kh = 2 * nx * nh
+    want = {"ainv": (k, k), "vb": (k, k), "z_q": (k, n), "z_v": (k, n), "p_gen": (n, k), "q_hist": (n, k),
+            "wake_op": (cap, ny, 2 * k), "group_start": (ng + 1,), "group_centre": (ng,),
+            "wake_a": (ng, ny, 2 * k), "wake_b": (ng, ny, 2 * k),
+            "wake_half_a": (ng, nh, kh), "wake_half_b": (ng, nh, kh)}  # fmt: skip
+    out = [f"{name} missing" for name in want if name not in data]
+    out += [f"{name} has shape {data[name].shape}, the scalars say {shape}"
+            for name, shape in want.items() if name in data and data[name].shape != shape]  # fmt: skip
+    return out
+
+
+def _check_file(data: dict, meta: dict, key: str, payload: str, expected: dict) -> str | None:
+    """Why a read cache file must not be used (None: it is good)."""
+    if meta.get("key") != key:
+        return f"its key {str(meta.get('key'))[:12]}... is not the requested {key[:12]}..."
+    if meta.get("request") != payload:
+        return "its stored request differs from the requested one"
+    if meta.get("digest") != _file_digest(data, meta):
+        return "its digest does not match its content (corrupt or edited)"
+    sc = meta.get("scalars")
+    if not isinstance(sc, dict) or sorted(sc) != sorted(_SCALARS):
+        return "its scalars are missing or incomplete"
+    bad = [f"{k} = {sc[k]!r} (asked {v!r})" for k, v in expected.items() if sc[k] != v]
+    if bad:
+        return "its stored scalars disagree with the request: " + ", ".join(bad)
+    if sorted(data) != sorted(meta.get("arrays", ())):
+        return "its arrays are not the ones its metadata lists"
+    problems = _shape_problems(data, sc)
+    if problems:
+        return "its arrays disagree with its scalars: " + "; ".join(problems)
+    return None
+
+
+def _load(path: Path, key: str, payload: str, expected: dict) -> FastOperators | None:
+    """The operators stored in ``path``, or None (with a warning naming the reason) if the file is
+    unreadable or does not hold exactly what was asked."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+        meta = json.loads(str(data.pop("__meta__")))
+        if not isinstance(meta, dict):
+            raise ValueError("metadata is not a JSON object")
+        reason = _check_file(data, meta, key, payload, expected)
+    except Exception as exc:  # noqa: BLE001 - any unreadable file is rebuilt
+        reason = f"could not read it ({type(exc).__name__}: {exc})"
+    if reason is not None:
+        warnings.warn(f"operator cache file {path} rebuilt: {reason}", OperatorCacheWarning, stacklevel=3)
+        return None
+    ops = FastOperators.__new__(FastOperators)
+    ops.stations = None
+    for name, val in data.items():
+        setattr(ops, name, np.ascontiguousarray(val))
+    for name, val in meta["scalars"].items():
+        setattr(ops, name, val)
+    return ops
+
+
+def _store(path: Path, arrays: dict, meta: dict) -> None:
+    """Write ``path`` atomically: a uniquely named temporary file in the same folder (created with
+    O_EXCL and mode 0o666 less the umask, like any new file), then :func:`os.replace`. Concurrent
+    writers (threads or processes) each use their own temporary file and the last replace wins; a
+    reader sees the old file or a complete new one. The temporary file is removed on any failure."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    for _ in range(100):
+        tmp = path.parent / f".{path.name}.{uuid.uuid4().hex}.tmp"
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666)
+            break
+        except FileExistsError:
+            continue
+    else:
+        raise FileExistsError(f"no free temporary name in {path.parent}")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, __meta__=np.array(json.dumps(meta)), **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
 
 
 def build_operators(
@@ -237,35 +355,39 @@ def build_operators(
     """The :class:`FastOperators` of (cfg, dt), optionally through an on-disk cache.
 
     With ``cache_dir`` the operators are stored in ``cache_dir/fast-<key>.npz`` (key:
-    :func:`operator_cache_key`) together with the key and a SHA-256 of the arrays. A file whose key
-    or checksum does not match, or that cannot be read, is rebuilt and overwritten (atomically),
-    never used. Loaded operators have ``stations = None`` (not needed by the solver).
+    :func:`operator_cache_key`) together with the key, the request it hashes, the scalars, the list
+    of arrays and a SHA-256 over all of these and the arrays. A file that cannot be read, whose
+    digest does not match, or whose stored key, request or scalars disagree with what was asked is
+    rebuilt and overwritten, never used, with an :class:`OperatorCacheWarning` naming the file and
+    the reason. A cache that cannot be written (an unwritable or odd ``cache_dir``: a regular file,
+    a folder in place of the cache file, a full disk) gives an :class:`OperatorCacheWarning` naming
+    the path and the reason, and the operators built are returned; no temporary file is left. The
+    file is written atomically under a unique temporary name, so concurrent builders of one cache,
+    threads or processes, all succeed (the last one's identical file stays). Loaded operators have
+    ``stations = None`` (not needed by the solver).
     """
     if cache_dir is None:
         return FastOperators(cfg, dt, uvlm_options, wake_lumping)
-    key = operator_cache_key(cfg, dt, uvlm_options, wake_lumping)
+    payload = _request_payload(cfg, dt, uvlm_options, wake_lumping)
+    key = hashlib.sha256(payload.encode()).hexdigest()
     path = Path(cache_dir) / f"fast-{key}.npz"
-    if path.exists():
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                data = {k: z[k] for k in z.files}
-            meta = json.loads(str(data.pop("__meta__")))
-            if meta["key"] == key and meta["digest"] == _arrays_digest(data):
-                ops = FastOperators.__new__(FastOperators)
-                ops.stations = None
-                for name, val in data.items():
-                    setattr(ops, name, np.ascontiguousarray(val))
-                for name, val in meta["scalars"].items():
-                    setattr(ops, name, val)
-                return ops
-        except Exception:  # noqa: BLE001 - any unreadable file is rebuilt
-            pass
+    expected = _expected_scalars(cfg, dt, wake_lumping)
+    if path.is_file():
+        loaded = _load(path, key, payload, expected)
+        if loaded is not None:
+            return loaded
     ops = FastOperators(cfg, dt, uvlm_options, wake_lumping)
     arrays = {k: v for k, v in vars(ops).items() if isinstance(v, np.ndarray)}
-    meta = {"key": key, "digest": _arrays_digest(arrays), "scalars": {k: getattr(ops, k) for k in _SCALARS}}
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".tmp{os.getpid()}.npz")
-    # mypy matches **arrays against savez's keyword-only allow_pickle: bool (the keys are array names)
-    np.savez(tmp, __meta__=np.array(json.dumps(meta)), **arrays)  # type: ignore[arg-type]
-    os.replace(tmp, path)
+    meta: dict = {"key": key, "request": payload, "scalars": {k: _scalar(getattr(ops, k)) for k in _SCALARS},
+                  "arrays": sorted(arrays)}  # fmt: skip
+    meta["digest"] = _file_digest(arrays, meta)
+    try:
+        _store(path, arrays, meta)
+    except (OSError, ValueError) as exc:
+        warnings.warn(
+            f"operator cache: could not write {path} ({type(exc).__name__}: {exc}); "
+            "the operators built in memory are returned",
+            OperatorCacheWarning,
+            stacklevel=2,
+        )
     return ops
