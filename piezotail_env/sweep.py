@@ -123,10 +123,20 @@ def run_sweep(
 
 
 def write_rows(rows: list[dict], path: str | Path, metadata: dict | None = None) -> Path:
-    """Write sweep rows to CSV (case columns, then summary columns; units in the names) + JSON."""
+    """Write sweep rows to CSV (case columns, then summary columns; units in the names) + JSON.
+
+    The JSON sidecar is ``path`` with the suffix ``.json``, so ``path`` must not end in ``.json``
+    (the sidecar would overwrite the CSV): that raises ValueError before anything is written.
+    Missing parent folders are created.
+    """
     from piezotail_env._version import __version__
 
     path = Path(path)
+    if path.suffix.lower() == ".json":
+        raise ValueError(
+            f"path must not end in .json (the JSON sidecar {path.with_suffix('.json').name!r} would "
+            f"overwrite the CSV; use a .csv name), got {str(path)!r}"
+        )
     path.parent.mkdir(parents=True, exist_ok=True)
     case_keys: list[str] = []
     sum_keys: list[str] = []

@@ -46,9 +46,9 @@ def test_reduced_frequency_and_bare_beam(capsys):
 
 def test_bad_input_is_a_clear_error_not_a_traceback(capsys):
     assert main(["simulate", "--frequency", "-3"]) == 2
-    assert "frequency_hz must be in" in capsys.readouterr().err
+    assert "--frequency must be in (0, 25]" in capsys.readouterr().err
     assert main(["modes", "--n-elements", "0"]) == 2
-    assert "n_elements" in capsys.readouterr().err
+    assert "--n-elements must be an integer in [1, 200]" in capsys.readouterr().err
 
 
 def test_modes_lists_short_and_open_circuit(capsys):
