@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -21,9 +22,12 @@ from agents.rollout import run_episode, summarize_episode
 
 __all__ = [
     "DEFAULT_GRID",
+    "COMMAND_PARTS",
     "ConstantPolicy",
     "GridSearchResult",
     "RandomPolicy",
+    "check_command",
+    "command_problems",
     "grid_search",
 ]
 
@@ -34,6 +38,46 @@ DEFAULT_GRID: dict[str, tuple[float, ...]] = {
     "frequencies_hz": (2.0, 4.5, 7.0, 9.5, 12.0),
     "resistances_ohm": (1e3, 1e4, 3e4, 1e5, 1e6),
 }
+
+
+#: The components of a command: (name, unit, the env attribute holding its range).
+COMMAND_PARTS = (
+    ("THETA0_DEG (pitch amplitude)", "deg", "amplitude_range_deg"),
+    ("F_HZ (frequency)", "Hz", "frequency_range_hz"),
+    ("R_OHM (load resistance)", "Ohm", "resistance_range_ohm"),
+)
+
+
+def command_problems(env, index: int, values: Sequence[float]) -> list[str]:
+    """Why values of command component ``index`` cannot be commanded on ``env`` (empty when they can).
+
+    :param env: a PiezoTail-v0 env (wrapped or not); an env without the range attribute accepts anything
+        finite.
+    :param index: 0 (amplitude), 1 (frequency) or 2 (resistance), see :data:`COMMAND_PARTS`.
+    :param values: the values.
+    :return: one message per bad value, naming the component and its range.
+    """
+    name, unit, attr = COMMAND_PARTS[index]
+    lo_hi = getattr(env.unwrapped, attr, None)
+    out = []
+    for v in values:
+        v = float(v)
+        if not math.isfinite(v):
+            out.append(f"{name} must be a finite number, got {v!r}")
+        elif lo_hi is not None and not (lo_hi[0] <= v <= lo_hi[1]):
+            out.append(f"{name} must be in [{lo_hi[0]:g}, {lo_hi[1]:g}] {unit} (the env's {attr}), got {v:g}")
+    return out
+
+
+def check_command(env, amplitude_deg: float, frequency_hz: float, resistance_ohm: float) -> None:
+    """Check a physical command against the env's action ranges.
+
+    :raises ValueError: naming every component outside its range (or not finite) and the range.
+    """
+    problems = [p for i, v in enumerate((amplitude_deg, frequency_hz, resistance_ohm))
+                for p in command_problems(env, i, [v])]  # fmt: skip
+    if problems:
+        raise ValueError("; ".join(problems))
 
 
 class RandomPolicy:
@@ -81,7 +125,10 @@ class ConstantPolicy:
         :param frequency_hz: pitch frequency f (Hz).
         :param resistance_ohm: load resistance R (Ohm).
         :return: the policy.
+        :raises ValueError: when a component is outside the env's range or not finite (see
+            :func:`check_command`).
         """
+        check_command(env, amplitude_deg, frequency_hz, resistance_ohm)
         base = env.unwrapped
         action = base.command_to_action(amplitude_deg, frequency_hz, resistance_ohm)
         return cls(action, base.action_to_command(action))

@@ -1,16 +1,30 @@
-"""SB3 callbacks used by ``train.py``: physics diagnostics in the logger, VecNormalize statistics next
-to the best model, and a plain tqdm progress bar where SB3's (tqdm + rich) is unavailable."""
+"""SB3 callbacks used by ``train.py``: physics diagnostics in the logger, atomic checkpoints (the model
+and its VecNormalize statistics committed together, periodically and for the best model), a graceful
+stop on SIGINT / SIGTERM, and a plain tqdm progress bar where SB3's (tqdm + rich) is unavailable."""
 
 from __future__ import annotations
 
 import math
 import os
+import pickle
 from collections import defaultdict
+from pathlib import Path
 
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
-__all__ = ["PHYSICS_KEYS", "PhysicsLoggerCallback", "SaveVecNormalizeCallback", "TqdmProgressCallback"]
+from agents import stopping
+from agents.checkpoints import BEST_MODEL, VEC_NORMALIZE, atomic_write_bytes, commit_checkpoint
+
+__all__ = [
+    "PHYSICS_KEYS",
+    "AtomicCheckpointCallback",
+    "CommitBestCallback",
+    "PhysicsLoggerCallback",
+    "SaveVecNormalizeCallback",
+    "StoppableCallbackList",
+    "TqdmProgressCallback",
+]
 
 #: ``info`` keys averaged over each rollout and recorded as ``physics/<key>``.
 PHYSICS_KEYS = (
@@ -68,9 +82,79 @@ class PhysicsLoggerCallback(BaseCallback):
         self.logger.record("physics/propulsive_efficiency", eff)
 
 
+class StoppableCallbackList(CallbackList):
+    """A :class:`CallbackList` that ends training (``on_step`` returns False, before its callbacks run)
+    once SIGINT or SIGTERM asked for a stop (:func:`agents.stopping.stop_requested`): PPO then returns
+    from ``learn`` between two env steps, and the trainer commits a checkpoint."""
+
+    def _on_step(self) -> bool:
+        if stopping.stop_requested():
+            return False
+        return super()._on_step()
+
+
+class AtomicCheckpointCallback(BaseCallback):
+    """Every ``save_freq`` calls, commit the model with its VecNormalize statistics atomically
+    (:func:`agents.checkpoints.commit_checkpoint`) as ``<save_path>/<name_prefix>_<N>_steps.zip``,
+    ``<name_prefix>_vecnormalize_<N>_steps.pkl`` and the manifest ``<name_prefix>_<N>_steps.json``
+    (SB3's :class:`~stable_baselines3.common.callbacks.CheckpointCallback` names, written safely).
+
+    :param save_freq: calls (env steps of the vectorised env) between checkpoints.
+    :param save_path: the folder.
+    :param name_prefix: the file names' prefix.
+    :param verbose: SB3 verbosity.
+    """
+
+    def __init__(self, save_freq: int, save_path: str | os.PathLike, name_prefix: str = "ppo",
+                 verbose: int = 0) -> None:  # fmt: skip
+        super().__init__(verbose)
+        if isinstance(save_freq, bool) or not isinstance(save_freq, int) or save_freq < 1:
+            raise ValueError(f"save_freq must be an integer >= 1, got {save_freq!r}")
+        self.save_freq = save_freq
+        self.save_path = Path(save_path)
+        self.name_prefix = name_prefix
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.save_freq == 0:
+            vec_normalize = self.model.get_vec_normalize_env()
+            if vec_normalize is None:
+                raise RuntimeError("AtomicCheckpointCallback needs a VecNormalize-wrapped training env")
+            n = self.num_timesteps
+            ckpt = commit_checkpoint(self.save_path, self.model, vec_normalize,
+                                     model_name=f"{self.name_prefix}_{n}_steps.zip",
+                                     stats_name=f"{self.name_prefix}_vecnormalize_{n}_steps.pkl",
+                                     manifest_name=f"{self.name_prefix}_{n}_steps.json")  # fmt: skip
+            if self.verbose >= 2:
+                print(f"Saving model checkpoint to {ckpt.model}")
+        return True
+
+
+class CommitBestCallback(BaseCallback):
+    """Commit the model and the training env's VecNormalize statistics atomically as
+    ``<save_dir>/best_model.zip`` + ``vecnormalize.pkl`` (+ ``checkpoint.json``) whenever it is called:
+    use it as ``EvalCallback(best_model_save_path=None, callback_on_new_best=...)``, so that the best model
+    and the statistics it was evaluated with are one commit.
+
+    :param save_dir: the folder of the best model.
+    :param verbose: SB3 verbosity.
+    """
+
+    def __init__(self, save_dir: str | os.PathLike, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.save_dir = Path(save_dir)
+
+    def _on_step(self) -> bool:
+        vec_normalize = self.model.get_vec_normalize_env()
+        if vec_normalize is not None:
+            commit_checkpoint(self.save_dir, self.model, vec_normalize, model_name=BEST_MODEL,
+                              stats_name=VEC_NORMALIZE)  # fmt: skip
+        return True
+
+
 class SaveVecNormalizeCallback(BaseCallback):
-    """Save the training env's VecNormalize statistics (as ``<save_dir>/vecnormalize.pkl``) whenever it
-    is called: use it as ``EvalCallback(callback_on_new_best=...)`` so that the best model is usable.
+    """Save the training env's VecNormalize statistics (as ``<save_dir>/vecnormalize.pkl``, atomically)
+    whenever it is called. ``train.py`` uses :class:`CommitBestCallback` instead, which commits the best
+    model together with its statistics; this one is kept for scripts that save the model themselves.
 
     :param save_dir: folder of the best model.
     :param verbose: SB3 verbosity.
@@ -84,7 +168,7 @@ class SaveVecNormalizeCallback(BaseCallback):
         vec_normalize = self.model.get_vec_normalize_env()
         if vec_normalize is not None:
             os.makedirs(self.save_dir, exist_ok=True)
-            vec_normalize.save(os.path.join(self.save_dir, "vecnormalize.pkl"))
+            atomic_write_bytes(os.path.join(self.save_dir, VEC_NORMALIZE), pickle.dumps(vec_normalize))
         return True
 
 

@@ -1,5 +1,7 @@
 """Command-line helpers shared by ``train.py`` and ``agents.evaluate``: ``KEY=VALUE`` parsing with
-nested keys, deep merging, and JSON-safe copies of configuration dicts.
+nested keys, deep merging, JSON-safe copies of configuration dicts, an argument parser whose errors are
+one line (exit status 2, no usage dump, no traceback), integer options with a range, and an up-front
+check that an output folder can be written.
 
 ``KEY=VALUE`` pairs (``--env-kwargs``, ``--hyperparams``) follow one rule:
 
@@ -11,15 +13,100 @@ nested keys, deep merging, and JSON-safe copies of configuration dicts.
 
 from __future__ import annotations
 
+import argparse
 import ast
 import copy
 import math
 import os
 import re
-from collections.abc import Iterable, Mapping
-from typing import Any
+import tempfile
+from collections.abc import Callable, Iterable, Mapping
+from pathlib import Path
+from typing import Any, NoReturn
 
-__all__ = ["deep_merge", "jsonable", "parse_kv_pairs", "parse_value"]
+__all__ = [
+    "OneLineArgumentParser",
+    "check_output_dir",
+    "deep_merge",
+    "int_in_range",
+    "jsonable",
+    "one_line",
+    "parse_kv_pairs",
+    "parse_value",
+]
+
+
+class OneLineArgumentParser(argparse.ArgumentParser):
+    """An :class:`argparse.ArgumentParser` whose errors are one line on stderr (``prog: error: ...``)
+    and exit status 2, without the usage text (``--help`` shows it)."""
+
+    def error(self, message: str) -> NoReturn:
+        """Print ``prog: error: message`` on one line and exit with status 2."""
+        self.fail(message)
+
+    def fail(self, message: object) -> NoReturn:
+        """Same as :meth:`error`, for any message or exception (its text joined to one line)."""
+        text = one_line(message)
+        self.exit(2, f"{self.prog}: error: {text}\n")
+
+
+def one_line(message: object) -> str:
+    """The text of ``message`` (an exception or a string) on one line."""
+    return " ".join(str(message).split())
+
+
+def int_in_range(low: int, high: int | None = None) -> Callable[[str], int]:
+    """An argparse ``type`` for an integer in ``[low, high]`` (``high`` None: no upper bound).
+
+    Accepts ``1000``, ``1e3`` and ``2.5e4`` (integral values only); rejects fractions, ``inf`` and
+    overflow with a message giving the range.
+
+    :param low: smallest value.
+    :param high: largest value, or None.
+    :return: the converter.
+    """
+    span = f"[{low}, {high}]" if high is not None else f">= {low}"
+
+    def convert(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            try:
+                f = float(text)
+                value = int(f) if math.isfinite(f) and f == int(f) else None
+            except (ValueError, OverflowError):
+                value = None
+        if value is None or value < low or (high is not None and value > high):
+            where = f"in {span}" if high is not None else span
+            raise argparse.ArgumentTypeError(f"expected an integer {where}, got {text!r}")
+        return value
+
+    convert.__name__ = "integer"
+    return convert
+
+
+def check_output_dir(path: str | os.PathLike, option: str = "--out") -> Path:
+    """Create the output folder ``path`` (and its parents) and check that files can be written in it.
+
+    :param path: the folder.
+    :param option: the command-line option it came from (for the message).
+    :return: the folder.
+    :raises ValueError: when it is a file, cannot be created, or is not writable (naming ``option``).
+    """
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ValueError(f"{option}: {p} exists and is not a folder")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"{option}: cannot create the folder {p}: {exc.strerror or exc}") from None
+    try:
+        with tempfile.NamedTemporaryFile(dir=p, prefix=".write-test-"):
+            pass
+    except OSError as exc:
+        raise ValueError(f"{option}: cannot write in {p}: {exc.strerror or exc}") from None
+    return p
+
 
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _BARE_WORD = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")

@@ -4,8 +4,10 @@ worker, the evaluation env and the baselines.
 The factory imports ``piezotail_env`` (Gymnasium 1.x has no plugin auto-registration), limits numba,
 torch and BLAS to one thread (each :class:`~stable_baselines3.common.vec_env.SubprocVecEnv` worker is
 a fresh interpreter: several multi-threaded workers on a few cores only oversubscribe them), and in a
-worker process ignores SIGINT, so that Ctrl-C reaches the trainer alone, which then saves a checkpoint
-and closes the workers cleanly.
+worker process ignores SIGINT and SIGTERM (and the workers are forked from a fork server started with
+both blocked, so that they never see them, even while starting), so that Ctrl-C (sent to the whole
+process group) or a SIGTERM to the group reaches the trainer alone, which then saves a checkpoint and
+closes the workers cleanly (a worker whose trainer is gone sees its pipe close and exits).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import importlib
 import multiprocessing
 import os
 import signal
+import threading
 from typing import Any
 
 import gymnasium as gym
@@ -46,10 +49,14 @@ def limit_threads(n: int = 1) -> None:
         pass
 
 
-def _import_env_package(env_id: str) -> None:
-    if ":" in env_id:  # "module:Env-v0": gym.make imports the module itself
-        return
+def _import_env_package(env_id: str) -> str:
+    """Import the package that registers ``env_id``; return the registered name."""
+    if ":" in env_id:  # "module:Env-v0": gym.make would import the module itself; do it here to check
+        module, _, name = env_id.partition(":")
+        importlib.import_module(module)
+        return name
     importlib.import_module("piezotail_env")  # registers PiezoTail-v0
+    return env_id
 
 
 def make_env(
@@ -71,7 +78,7 @@ def make_env(
     :param render_mode: None or ``"rgb_array"``.
     :param worker_threads: threads for numba/torch/BLAS when called in a worker process.
     :return: the environment (wrapped by Gymnasium's TimeLimit and checkers).
-    :raises ValueError: on an argument the env rejects (its message names it).
+    :raises ValueError: on an unknown env id or an argument the env rejects (its message names it).
     """
     env_kwargs = dict(env_kwargs or {})
     for reserved in ("task", "render_mode"):
@@ -81,7 +88,11 @@ def make_env(
     if multiprocessing.parent_process() is not None:  # a vectorised worker
         limit_threads(worker_threads)
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _import_env_package(env_id)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    try:
+        gym.spec(_import_env_package(env_id))
+    except (gym.error.Error, ImportError) as exc:  # unknown id, or 'module:Id' whose module fails
+        raise ValueError(f"unknown env id {env_id!r}: {_one_line(exc)}") from exc
     kwargs: dict[str, Any] = {"task": task, **env_kwargs}
     if render_mode is not None:
         kwargs["render_mode"] = render_mode
@@ -90,7 +101,32 @@ def make_env(
     try:
         return gym.make(env_id, **kwargs)
     except TypeError as exc:  # an unknown keyword argument
-        raise ValueError(f"cannot make {env_id} with {kwargs}: {exc}") from exc
+        raise ValueError(f"cannot make {env_id} with {kwargs}: {_one_line(exc)}") from exc
+    except gym.error.Error as exc:  # e.g. a render mode the env does not have
+        raise ValueError(f"cannot make {env_id} with {kwargs}: {_one_line(exc)}") from exc
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
+def _start_shielded_forkserver() -> None:
+    """Start multiprocessing's fork server (which SB3's SubprocVecEnv uses where it exists) with SIGINT
+    and SIGTERM blocked, as CPython starts its resource tracker: the server and every worker it forks
+    then never receive them, not even while a worker is still importing, before :func:`make_env` can
+    ignore them. The trainer's own handlers are untouched; a signal arriving meanwhile is delivered to
+    them when the mask is restored, microseconds later."""
+    if "forkserver" not in multiprocessing.get_all_start_methods() or not hasattr(signal, "pthread_sigmask"):
+        return
+    if threading.current_thread() is not threading.main_thread():
+        return
+    from multiprocessing import forkserver
+
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        forkserver.ensure_running()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def make_vec_env(
@@ -130,6 +166,7 @@ def make_vec_env(
         # workers inherit these when the forkserver starts; make_env caps them again in the worker
         for var in THREAD_ENV_VARS:
             os.environ.setdefault(var, "1")
+        _start_shielded_forkserver()
     cls = SubprocVecEnv if vec_env == "subproc" else DummyVecEnv
     return sb3_make_vec_env(make_env, n_envs=n_envs, seed=seed, env_kwargs=kwargs, vec_env_cls=cls,
                             monitor_dir=monitor_dir)  # fmt: skip

@@ -2,10 +2,15 @@
 
 Deterministic rollouts over N seeded episodes (seeds S, S+1, ...), with the run's VecNormalize
 statistics applied to the observations in eval mode (no update, no reward normalisation: the returns
-are the env's own rewards). Writes to ``--out``: ``episodes.csv`` (one row per episode), ``steps.csv``
-(every step), ``summary.json`` (settings, episodes, mean and std), ``episode.png`` (the three commands,
-thrust vs demand and harvested power over the first episode), ``learning_curve.png`` (from the run's
-Monitor and progress CSVs) and, with ``--video``, a GIF of the first episode.
+are the env's own rewards). The model and statistics must be the pair the run's manifest committed
+(:func:`agents.checkpoints.verify_checkpoint`), and a policy is evaluated on the task it was trained on
+unless ``--allow-task-mismatch`` says otherwise (another task's observations mean something else).
+Every argument is checked before any rollout: a bad one is one line on stderr and exit status 2.
+
+Writes to ``--out``: ``episodes.csv`` (one row per episode), ``steps.csv`` (every step),
+``summary.json`` (settings, episodes, mean and std), ``episode.png`` (the three commands, thrust vs
+demand and harvested power over the first episode), ``learning_curve.png`` (from the run's Monitor and
+progress CSVs) and, with ``--video``, a GIF of the first episode.
 """
 
 from __future__ import annotations
@@ -21,9 +26,26 @@ from typing import Any
 
 import numpy as np
 
-from agents.baselines import DEFAULT_GRID, ConstantPolicy, RandomPolicy, grid_search
-from agents.checkpoints import load_model, load_run_config, load_vec_normalize, resolve_model_files
-from agents.cli_utils import deep_merge, jsonable, parse_kv_pairs
+from agents.baselines import DEFAULT_GRID, ConstantPolicy, RandomPolicy, command_problems, grid_search
+from agents.checkpoints import (
+    RUN_CONFIG,
+    find_run_dir,
+    load_model,
+    load_run_config,
+    load_vec_normalize,
+    resolve_checkpoint,
+    resolve_model_files,
+    verify_checkpoint,
+)
+from agents.cli_utils import (
+    OneLineArgumentParser,
+    check_output_dir,
+    deep_merge,
+    int_in_range,
+    jsonable,
+    one_line,
+    parse_kv_pairs,
+)
 from agents.envs import DEFAULT_ENV_ID, make_env
 from agents.rollout import STEP_KEYS, Episode, run_episode, summarize_episode
 from piezotail_env.tasks import TASKS
@@ -39,6 +61,10 @@ __all__ = [
     "plot_learning_curve",
     "write_gif",
 ]
+
+PROG = "python -m agents.evaluate"
+#: Largest --seed (numpy and Gymnasium take seeds below 2**32; the grid search adds 10000).
+MAX_SEED = 2**31 - 1
 
 TABLE_COLUMNS = (
     ("seed", "seed", "{:d}"),
@@ -83,17 +109,19 @@ def load_policy(path: str | Path, env, deterministic: bool = True, device: str =
     """Load a trained policy (model zip + VecNormalize statistics; unpickles them: trusted files only).
 
     :param path: a run folder, a ``best/`` folder or a model ``.zip`` (see
-        :func:`agents.checkpoints.resolve_model_files`).
+        :func:`agents.checkpoints.resolve_model_files`); the pair is checked against its manifest.
     :param env: the env to evaluate on (its spaces must match the model's).
     :param deterministic: see :class:`SB3Policy`.
     :param device: torch device.
     :return: the policy.
     :raises FileNotFoundError: when the model or its statistics are missing (the message names the path).
-    :raises ValueError: when a file is corrupt or does not match the env (the message names the path).
+    :raises ValueError: when a file is corrupt, the model and statistics are not the committed pair
+        (:class:`agents.checkpoints.InconsistentCheckpointError`), or the model does not match the env
+        (the message names the path).
     """
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    files = resolve_model_files(path)
+    files = resolve_checkpoint(path)
     model = load_model(files.model, device=device)
     if model.observation_space.shape != env.observation_space.shape:
         raise ValueError(f"{files.model} expects observations of shape {model.observation_space.shape}, "
@@ -326,14 +354,15 @@ def _floats(text: str) -> tuple[float, ...]:
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``python -m agents.evaluate``."""
-    p = argparse.ArgumentParser(
-        prog="python -m agents.evaluate",
+    p = OneLineArgumentParser(
+        prog=PROG,
         description="Evaluate a trained PPO policy (a run folder from train.py, its best/ folder or a "
         "checkpoint .zip) or a baseline over N seeded episodes; print a table and write CSV, JSON and plots "
         "to --out.",
         epilog="Examples: python -m agents.evaluate runs/t0 --episodes 10 --seed 100 --out runs/t0/eval  |  "
         "python -m agents.evaluate runs/t0 --baseline constant --out runs/t0/eval_constant (the run's env "
-        "settings, the best constant command of a grid). Loading a model unpickles it: trusted files only.",
+        "settings, the best constant command of a grid). Bad arguments exit with status 2 and one line on "
+        "stderr, before any rollout. Loading a model unpickles it: trusted files only.",
     )
     p.add_argument(
         "model",
@@ -341,18 +370,31 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         default=None,
         metavar="MODEL_DIR",
-        help="run folder, best/ folder or model .zip (with a VecNormalize .pkl beside it); with "
-        "--baseline only its run_config.json (env settings) is used",
+        help="run folder, best/ folder or model .zip (with a VecNormalize .pkl beside it, the pair its "
+        "manifest committed); with --baseline only its run_config.json (env settings) is read, at or up to "
+        "two folders above it, and no model is needed",
     )
-    p.add_argument("--episodes", type=int, default=5, metavar="N", help="evaluation episodes (default 5)")
+    p.add_argument(
+        "--episodes",
+        type=int_in_range(1, 10**6),
+        default=5,
+        metavar="N",
+        help="evaluation episodes, >= 1 (default 5)",
+    )
     p.add_argument(
         "--seed",
-        type=int,
+        type=int_in_range(0, MAX_SEED),
         default=0,
         metavar="S",
-        help="seed of the first episode; episode i uses S + i (default 0)",
+        help=f"seed of the first episode, in [0, {MAX_SEED}]; episode i uses S + i (default 0)",
     )
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for the outputs")
+    p.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        metavar="DIR",
+        help="folder for the outputs (created; checked writable before anything runs)",
+    )
     p.add_argument(
         "--baseline",
         choices=("random", "constant"),
@@ -365,37 +407,54 @@ def build_parser() -> argparse.ArgumentParser:
         type=_floats,
         default=None,
         metavar="THETA0_DEG,F_HZ,R_OHM",
-        help="with --baseline constant: hold this command instead of searching the grid",
+        help="with --baseline constant: hold this command instead of searching the grid; each component "
+        "must lie in the env's range (amplitude_range_deg, frequency_range_hz, resistance_range_ohm: by "
+        "default 2-12 deg, 2-13 Hz, 1e2-1e8 Ohm)",
     )
     p.add_argument(
         "--grid-amplitudes",
         type=_floats,
         default=DEFAULT_GRID["amplitudes_deg"],
         metavar="DEG,...",
-        help="grid search: pitch amplitudes in deg (default %(default)s)",
+        help="grid search: pitch amplitudes in deg, within the env's range (default %(default)s, "
+        "restricted to the range)",
     )
     p.add_argument(
         "--grid-frequencies",
         type=_floats,
         default=DEFAULT_GRID["frequencies_hz"],
         metavar="HZ,...",
-        help="grid search: frequencies in Hz (default %(default)s)",
+        help="grid search: frequencies in Hz, within the env's range (default %(default)s, restricted "
+        "to the range)",
     )
     p.add_argument(
         "--grid-resistances",
         type=_floats,
         default=DEFAULT_GRID["resistances_ohm"],
         metavar="OHM,...",
-        help="grid search: load resistances in Ohm (default %(default)s)",
+        help="grid search: load resistances in Ohm, within the env's range (default %(default)s, "
+        "restricted to the range)",
     )
     p.add_argument(
         "--grid-episodes",
-        type=int,
+        type=int_in_range(1, 10**4),
         default=1,
         metavar="N",
-        help="grid search: episodes per command, seeds from --seed + 10000 (default 1)",
+        help="grid search: episodes per command, >= 1, seeds from --seed + 10000 (default 1)",
     )
-    p.add_argument("--task", choices=TASKS, default=None, help="env task (default: the run's, else tradeoff)")
+    p.add_argument(
+        "--task",
+        choices=TASKS,
+        default=None,
+        help="env task (default: the run's, else tradeoff); a policy is refused on another task than the "
+        "one it was trained on (its run_config.json says which) unless --allow-task-mismatch",
+    )
+    p.add_argument(
+        "--allow-task-mismatch",
+        action="store_true",
+        help="evaluate a policy on another --task than it was trained on anyway (with a warning): its "
+        "observations then mean something else than in training",
+    )
     p.add_argument("--env-id", default=None, help=f"Gymnasium id (default: the run's, else {DEFAULT_ENV_ID})")
     p.add_argument(
         "--env-kwargs",
@@ -407,7 +466,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--max-episode-steps",
-        type=int,
+        type=int_in_range(1, 10**7),
         default=None,
         metavar="N",
         help="episode length in env steps (default: the run's, else the registration's 64)",
@@ -418,10 +477,15 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         default=None,
         metavar="OUT.gif",
-        help="also render the first episode (render_mode='rgb_array') to a GIF (needs pillow)",
+        help="also render the first episode (render_mode='rgb_array') to a GIF (needs pillow); the name "
+        "must end in .gif and its folder be writable (checked first)",
     )
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    p.add_argument("--device", default="cpu", help="torch device for the model (default cpu)")
+    p.add_argument(
+        "--device",
+        default="cpu",
+        help="torch device for the model: cpu, cuda, cuda:N, mps or auto (default cpu)",
+    )
     return p
 
 
@@ -429,54 +493,150 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``python -m agents.evaluate``.
 
     :param argv: command-line arguments (None: ``sys.argv[1:]``).
-    :return: the exit status (0; 2 for bad arguments via argparse).
+    :return: the exit status (0; 2 for bad arguments, with one line on stderr).
     """
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.model is None and args.baseline is None:
         parser.error("give MODEL_DIR (a trained run) or --baseline random|constant")
-    if args.episodes < 1 or args.grid_episodes < 1:
-        parser.error("--episodes and --grid-episodes must be >= 1")
     if args.command is not None and (args.baseline != "constant" or len(args.command) != 3):
         parser.error("--command needs --baseline constant and three numbers THETA0_DEG,F_HZ,R_OHM")
     try:
         return _run(args)
     except (ValueError, FileNotFoundError) as exc:
-        parser.exit(2, f"{parser.prog}: error: {exc}\n")
+        parser.fail(exc)
 
 
-def _run(args: argparse.Namespace) -> int:
-    files = resolve_model_files(args.model) if args.model is not None else None
-    cfg = load_run_config(files.run_dir) if files is not None else {}
+def _check_video(path: Path) -> None:
+    if path.suffix.lower() != ".gif":
+        raise ValueError(f"--video: the file name must end in .gif, got {path}")
+    if path.is_dir():
+        raise ValueError(f"--video: {path} is a folder; give a file name ending in .gif")
+    check_output_dir(path.parent, "--video")
+
+
+def _grid(env, index: int, values: tuple[float, ...], option: str) -> tuple[float, ...]:
+    """The grid values of one command component: a user's list must lie in the env's range; the
+    default list is restricted to it (its ends where none is left)."""
+    problems = command_problems(env, index, values)
+    if values is not DEFAULT_GRID[("amplitudes_deg", "frequencies_hz", "resistances_ohm")[index]]:
+        if problems:
+            raise ValueError(f"{option}: {'; '.join(problems)}")
+        return values
+    kept = tuple(v for v in values if not command_problems(env, index, [v]))
+    if kept:
+        return kept
+    attr = ("amplitude_range_deg", "frequency_range_hz", "resistance_range_ohm")[index]
+    return tuple(getattr(env.unwrapped, attr))
+
+
+def _source(args: argparse.Namespace):
+    """(checkpoint or None, run folder or None, run config) of MODEL_DIR."""
+    if args.model is None:
+        return None, None, {}
+    if args.baseline is not None:  # only the env settings of the run are read
+        if not args.model.exists():
+            raise FileNotFoundError(f"MODEL_DIR: {args.model} does not exist")
+        run_dir = find_run_dir(args.model)
+        if run_dir is None:
+            raise FileNotFoundError(f"MODEL_DIR: no {RUN_CONFIG} in or up to two folders above {args.model} "
+                                    "(with --baseline only the run's env settings are read)")  # fmt: skip
+        return None, run_dir, load_run_config(run_dir)
+    try:
+        files = resolve_model_files(args.model)
+        ckpt = verify_checkpoint(files)
+    except FileNotFoundError as exc:
+        raise FileNotFoundError(f"MODEL_DIR: {exc}") from None
+    except ValueError as exc:  # an inconsistent pair, or a corrupt run_config.json
+        raise ValueError(f"MODEL_DIR: {exc}") from None
+    for given, used in ((files.model, ckpt.model), (files.vec_normalize, ckpt.vec_normalize)):
+        if given != used:
+            print(f"{PROG}: warning: {given} does not match {ckpt.manifest}; using its committed copy {used}",
+                  file=sys.stderr)  # fmt: skip
+    return ckpt, ckpt.run_dir, load_run_config(ckpt.run_dir)
+
+
+def _check_task(args: argparse.Namespace, run_dir: Path | None, cfg: dict[str, Any]) -> None:
+    trained = cfg.get("task")
+    if args.baseline is not None or args.task is None or trained in (None, args.task):
+        if args.baseline is None and run_dir is None:
+            print(f"{PROG}: warning: no {RUN_CONFIG} near {args.model}: the task and env settings the policy "
+                  "was trained with are unknown, so they are not checked", file=sys.stderr)  # fmt: skip
+        return
+    where = run_dir / RUN_CONFIG
+    if not args.allow_task_mismatch:
+        raise ValueError(f"--task {args.task}: the policy was trained on task {trained!r} ({where}), whose "
+                         "observations and rewards mean something else; evaluate it with "
+                         f"--task {trained}, or pass --allow-task-mismatch to do it anyway")  # fmt: skip
+    print(f"{PROG}: WARNING: evaluating a policy trained on task {trained!r} ({where}) on task "
+          f"{args.task!r} (--allow-task-mismatch): its observations mean something else there",
+          file=sys.stderr)  # fmt: skip
+
+
+def _make_env_checked(env_args: dict[str, Any], **kwargs):
+    try:
+        return make_env(**env_args, **kwargs)
+    except ValueError as exc:
+        option = "--env-id" if str(exc).startswith("unknown env id") else "--env-kwargs"
+        raise ValueError(f"{option}: {exc}") from None
+
+
+def _run(args: argparse.Namespace) -> int:  # noqa: C901 - checks first, then the evaluation, in order
+    # ---- every check before anything runs
+    out = check_output_dir(args.out, "--out")
+    if args.video is not None:
+        _check_video(args.video)
+    ckpt, run_dir, cfg = _source(args)
+    _check_task(args, run_dir, cfg)
+    if args.baseline is None:
+        from stable_baselines3.common.utils import get_device
+
+        try:
+            get_device(args.device)
+        except (RuntimeError, TypeError, ValueError):
+            msg = f"--device must be cpu, cuda, cuda:N, mps or auto, got {args.device!r}"
+            raise ValueError(msg) from None
     env_args = {
         "env_id": args.env_id or cfg.get("env_id", DEFAULT_ENV_ID),
         "task": args.task or cfg.get("task", "tradeoff"),
         "env_kwargs": deep_merge(cfg.get("env_kwargs", {}), parse_kv_pairs(args.env_kwargs)),
         "max_episode_steps": args.max_episode_steps or cfg.get("max_episode_steps"),
     }
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    env = make_env(**env_args)
+    env = _make_env_checked(env_args)
     extra: dict[str, Any] = {}
     try:
+        if args.command is not None:
+            problems = [p for i, v in enumerate(args.command) for p in command_problems(env, i, [v])]
+            if problems:
+                raise ValueError(f"--command: {'; '.join(problems)}")
+        grid = (_grid(env, 0, args.grid_amplitudes, "--grid-amplitudes"),
+                _grid(env, 1, args.grid_frequencies, "--grid-frequencies"),
+                _grid(env, 2, args.grid_resistances, "--grid-resistances"))  # fmt: skip
+        try:
+            env.reset(seed=args.seed)
+        except Exception as exc:  # the env's own checks, or a solver that cannot start
+            what = f"{env_args['env_id']} fails to reset with {env_args['env_kwargs']}"
+            raise ValueError(f"--env-kwargs: {what}: {type(exc).__name__}: {one_line(exc)}") from None
+        # ---- the evaluation
         if args.baseline == "random":
             policy, name = RandomPolicy(int(np.prod(env.action_space.shape)), seed=args.seed), "random"
         elif args.baseline == "constant":
             if args.command is not None:
                 policy = ConstantPolicy.from_command(env, *args.command)
             else:
-                result = grid_search(lambda: make_env(**env_args), args.grid_amplitudes,
-                                     args.grid_frequencies, args.grid_resistances,
-                                     episodes=args.grid_episodes, seed=args.seed + 10_000,
-                                     progress=True)  # fmt: skip
+                result = grid_search(lambda: make_env(**env_args), *grid, episodes=args.grid_episodes,
+                                     seed=args.seed + 10_000, progress=True)  # fmt: skip
                 _write_csv(out / "grid.csv", result.rows)
                 policy = result.best
                 extra["grid_best"] = result.best_row
             name = "constant {:.3g} deg, {:.3g} Hz, {:.3g} Ohm".format(*policy.command)
             extra["command"] = policy.command
         else:
-            policy = load_policy(files.model, env, deterministic=not args.stochastic, device=args.device)
-            name = f"PPO {files.model}"
+            try:
+                policy = load_policy(args.model, env, deterministic=not args.stochastic, device=args.device)
+            except (ValueError, FileNotFoundError) as exc:
+                raise ValueError(f"MODEL_DIR: {exc}") from None
+            name = f"PPO {ckpt.model}"
         episodes = evaluate(env, policy, args.episodes, args.seed)
     finally:
         env.close()
@@ -492,15 +652,15 @@ def _run(args: argparse.Namespace) -> int:
             row.update({f"action_{j}": a for j, a in enumerate(s["action"])})
             step_rows.append(row)
     _write_csv(out / "steps.csv", step_rows)
-    summary = {"policy": name, "model": None if files is None else str(files.model), "env": env_args,
+    summary = {"policy": name, "model": None if ckpt is None else str(ckpt.model), "env": env_args,
                "episodes": args.episodes, "seed": args.seed, "deterministic": not args.stochastic, **extra,
                "aggregate": _aggregate(summaries), "per_episode": summaries}  # fmt: skip
     (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2) + "\n")
     if not args.no_plots:
         plot_episode(episodes[0], out / "episode.png", title=f"{name}: seed {episodes[0].seed}")
-        if files is not None and files.run_dir is not None and args.baseline is None:
-            plot_learning_curve(learning_curve(files.run_dir), out / "learning_curve.png",
-                                title=f"learning curve: {files.run_dir.name}")  # fmt: skip
+        if run_dir is not None and args.baseline is None:
+            plot_learning_curve(learning_curve(run_dir), out / "learning_curve.png",
+                                title=f"learning curve: {run_dir.name}")  # fmt: skip
     if args.video is not None:
         _video(args, env_args, policy)
     print(f"wrote {out}")

@@ -28,11 +28,19 @@ from __future__ import annotations
 
 import copy
 import inspect
+import math
 from typing import Any
 
 from agents.cli_utils import deep_merge
 
-__all__ = ["HYPERPARAMS", "NORMALIZE_KEYS", "RESERVED_KEYS", "hyperparams_for", "split_hyperparams"]
+__all__ = [
+    "HYPERPARAMS",
+    "NORMALIZE_KEYS",
+    "RESERVED_KEYS",
+    "check_rollout",
+    "hyperparams_for",
+    "split_hyperparams",
+]
 
 #: PPO settings shared by the tasks (see the module docstring and docs/training.md).
 _COMMON: dict[str, Any] = {
@@ -77,7 +85,8 @@ def hyperparams_for(task: str, overrides: dict[str, Any] | None = None) -> dict[
     :param task: a key of :data:`HYPERPARAMS` (an environment task).
     :param overrides: nested values that win (e.g. parsed from ``--hyperparams``).
     :return: a new dict (``policy``, ``normalize`` and PPO keyword arguments).
-    :raises ValueError: for an unknown task or key, naming the allowed ones.
+    :raises ValueError: for an unknown task or key, naming the allowed ones, or a value out of its range
+        (naming the key and the range: ``n_steps must be an integer in [1, 10000000], got 0``).
     """
     if task not in HYPERPARAMS:
         raise ValueError(f"no hyperparameters for task {task!r}; known tasks: {sorted(HYPERPARAMS)}")
@@ -94,10 +103,101 @@ def hyperparams_for(task: str, overrides: dict[str, Any] | None = None) -> dict[
     if bad:
         raise ValueError(f"unknown normalize key(s) {bad}; allowed: {list(NORMALIZE_KEYS)} "
                          "(its gamma is always PPO's gamma)")  # fmt: skip
-    gamma = hp.get("gamma", 0.99)
-    if not (isinstance(gamma, (int, float)) and 0.0 < gamma <= 1.0):
-        raise ValueError(f"gamma must be in (0, 1], got {gamma!r}")
+    _check_values(hp)
     return hp
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+# name: (kind, low, high, low_open): kind "int" or "float"; a callable (a schedule) is also accepted for
+# the two keys that SB3 allows schedules for
+_RANGES: dict[str, tuple[str, float, float, bool]] = {
+    "n_steps": ("int", 1, 10**7, False),
+    "batch_size": ("int", 2, 10**7, False),
+    "n_epochs": ("int", 1, 1000, False),
+    "learning_rate": ("float", 0.0, 1.0, True),
+    "gamma": ("float", 0.0, 1.0, True),
+    "gae_lambda": ("float", 0.0, 1.0, False),
+    "clip_range": ("float", 0.0, 10.0, True),
+    "ent_coef": ("float", 0.0, 10.0, False),
+    "vf_coef": ("float", 0.0, 100.0, False),
+    "max_grad_norm": ("float", 0.0, 1e6, True),
+    "stats_window_size": ("int", 1, 10**6, False),
+    "sde_sample_freq": ("int", -1, 10**7, False),
+}
+_SCHEDULES = ("learning_rate", "clip_range")
+_NORMALIZE_RANGES = {"clip_obs": (0.0, 1e6), "clip_reward": (0.0, 1e6), "epsilon": (0.0, 1.0)}
+
+
+def _range_text(kind: str, lo: float, hi: float, low_open: bool) -> str:
+    if kind == "int":
+        return f"an integer in {'(' if low_open else '['}{int(lo)}, {int(hi)}]"
+    return f"a number in {'(' if low_open else '['}{lo:g}, {hi:g}]"
+
+
+def _check_values(hp: dict[str, Any]) -> None:  # noqa: C901 - one check per key, flat
+    """Raise ValueError naming the key and its valid range for a value PPO would reject or misuse."""
+    for key, (kind, lo, hi, low_open) in _RANGES.items():
+        if key not in hp or (key in _SCHEDULES and callable(hp[key])):
+            continue
+        v = hp[key]
+        ok = _is_int(v) if kind == "int" else _is_number(v)
+        if ok:
+            ok = (lo < v if low_open else lo <= v) and v <= hi
+        if not ok:
+            raise ValueError(f"{key} must be {_range_text(kind, lo, hi, low_open)}, got {v!r}")
+    for key in ("clip_range_vf", "target_kl"):
+        v = hp.get(key)
+        if v is not None and not (callable(v) and key == "clip_range_vf") and not (_is_number(v) and v > 0):
+            raise ValueError(f"{key} must be None or a number > 0, got {v!r}")
+    for key in ("normalize_advantage", "use_sde"):
+        if key in hp and not isinstance(hp[key], bool):
+            raise ValueError(f"{key} must be True or False, got {hp[key]!r}")
+    if hp.get("policy", "MlpPolicy") != "MlpPolicy":
+        raise ValueError(f"policy must be 'MlpPolicy' (the observations are a vector), got {hp['policy']!r}")
+    pk = hp.get("policy_kwargs", {})
+    if pk is None:
+        pk = {}
+    if not isinstance(pk, dict):
+        raise ValueError(f"policy_kwargs must be a dict, got {pk!r}")
+    if "net_arch" in pk:
+        arch = pk["net_arch"]
+        layers = list(arch.values()) if isinstance(arch, dict) else [arch]
+        if isinstance(arch, dict) and not set(arch) <= {"pi", "vf"}:
+            layers = [None]
+        if not all(isinstance(x, (list, tuple)) and all(_is_int(n) and 1 <= n <= 100_000 for n in x)
+                   for x in layers):  # fmt: skip
+            raise ValueError("policy_kwargs.net_arch must be a list of layer sizes (integers in [1, 100000]) "
+                             f"or a dict {{'pi': [...], 'vf': [...]}}, got {arch!r}")  # fmt: skip
+    log_std = pk.get("log_std_init", 0.0)
+    if not (_is_number(log_std) and -20 <= log_std <= 5):
+        raise ValueError(f"policy_kwargs.log_std_init must be a number in [-20, 5], got {log_std!r}")
+    norm = hp.get("normalize", {})
+    for key in ("norm_obs", "norm_reward"):
+        if key in norm and not isinstance(norm[key], bool):
+            raise ValueError(f"normalize.{key} must be True or False, got {norm[key]!r}")
+    for key, (lo, hi) in _NORMALIZE_RANGES.items():
+        if key in norm and not (_is_number(norm[key]) and lo < norm[key] <= hi):
+            raise ValueError(f"normalize.{key} must be a number in ({lo:g}, {hi:g}], got {norm[key]!r}")
+
+
+def check_rollout(hp: dict[str, Any], n_envs: int) -> None:
+    """Check the rollout size that depends on the number of envs (PPO normalises advantages over it).
+
+    :param hp: validated hyperparameters.
+    :param n_envs: the number of parallel envs.
+    :raises ValueError: when ``n_steps * n_envs`` < 2 with advantage normalisation on.
+    """
+    n_steps = hp.get("n_steps", 2048)
+    if hp.get("normalize_advantage", True) and n_steps * n_envs < 2:
+        raise ValueError(f"n_steps * n_envs must be >= 2 (PPO normalises the advantages over a rollout), "
+                         f"got n_steps={n_steps} with {n_envs} env(s)")  # fmt: skip
 
 
 def split_hyperparams(hp: dict[str, Any]) -> tuple[str, dict[str, Any], dict[str, Any]]:

@@ -1,10 +1,21 @@
 """Train PPO on PiezoTail-v0 (``python train.py ...`` or ``python -m agents.train ...``).
 
 A thin layer over Stable-Baselines3: SB3's ``PPO("MlpPolicy")`` on a ``SubprocVecEnv`` (one
-numba/torch thread per worker) wrapped in ``VecNormalize``, with ``EvalCallback``,
-``CheckpointCallback`` (with the normalisation statistics), SB3's CSV logger (and TensorBoard when it
-is installed), a progress bar, resume from any checkpoint, and a usable checkpoint on Ctrl-C.
-``python train.py --help`` explains every flag; docs/training.md explains the outputs.
+numba/torch thread per worker) wrapped in ``VecNormalize``, with ``EvalCallback``, periodic checkpoints
+(with the normalisation statistics), SB3's CSV logger (and TensorBoard when it is installed), a progress
+bar, and resume from any checkpoint. ``python train.py --help`` explains every flag; docs/training.md
+explains the outputs.
+
+Robustness:
+
+* every setting is checked before training starts (:func:`preflight`: the env is built and reset, PPO is
+  built or the resumed checkpoint loaded, ``--out`` is created and written): a bad one is a one-line
+  error naming the option, exit status 2;
+* a model and its VecNormalize statistics are always committed together, atomically
+  (:func:`agents.checkpoints.commit_checkpoint`), and ``--resume`` refuses a pair that its manifest did
+  not commit (exit status 2);
+* SIGINT (Ctrl-C) and SIGTERM stop training at the next env step, commit a checkpoint and exit with 130
+  or 143; further signals during the save are deferred until it is done (:mod:`agents.stopping`).
 """
 
 from __future__ import annotations
@@ -14,21 +25,52 @@ import datetime
 import importlib.util
 import json
 import os
+import signal
 import sys
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from agents.checkpoints import MODEL, RUN_CONFIG, VEC_NORMALIZE, load_run_config, resolve_model_files
-from agents.cli_utils import deep_merge, jsonable, parse_kv_pairs
+from agents import stopping
+from agents.checkpoints import (
+    CHECKPOINT_FORMAT,
+    MANIFEST,
+    MODEL,
+    RUN_CONFIG,
+    VEC_NORMALIZE,
+    atomic_write_bytes,
+    clear_checkpoints,
+    commit_checkpoint,
+    find_run_dir,
+    load_run_config,
+    resolve_model_files,
+    verify_checkpoint,
+)
+from agents.cli_utils import (
+    OneLineArgumentParser,
+    check_output_dir,
+    deep_merge,
+    int_in_range,
+    jsonable,
+    one_line,
+    parse_kv_pairs,
+)
 from agents.envs import DEFAULT_ENV_ID
-from agents.hyperparams import hyperparams_for, split_hyperparams
+from agents.hyperparams import check_rollout, hyperparams_for, split_hyperparams
 from piezotail_env.tasks import TASKS
 
-__all__ = ["TrainSettings", "build_parser", "main", "resolve_settings", "train"]
+__all__ = ["TrainSettings", "build_parser", "main", "preflight", "resolve_settings", "train"]
 
-EXIT_INTERRUPTED = 130  # the shell's convention for SIGINT
+EXIT_INTERRUPTED = 130  # the shell's convention for SIGINT (143 for SIGTERM: agents.stopping.EXIT_CODES)
+EXIT_USAGE = 2
+#: Largest --seed (env i gets seed + i, the evaluation env seed + 10000; numpy takes < 2**32).
+MAX_SEED = 2**31 - 1
+MAX_ENVS = 256
+MAX_TIMESTEPS = 10**12
+#: Hyperparameters that shape the network, which a resumed model cannot change.
+NETWORK_KEYS = ("policy", "policy_kwargs")
 
 
 @dataclass
@@ -52,40 +94,32 @@ class TrainSettings:
     checkpoint_freq: int = 20_000
     resume: Path | None = None
     resume_vec_normalize: Path | None = None
+    resume_num_timesteps: int | None = None
+    clear_out: bool = False
     device: str = "cpu"
     torch_threads: int = 1
     progress_bar: bool = True
     tensorboard: bool = True
     verbose: int = 1
     history: list[dict[str, Any]] = field(default_factory=list)
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(float(text)) if "e" in text.lower() else int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
-
-
-def _non_negative_int(text: str) -> int:
-    if text.strip() == "0":
-        return 0
-    return _positive_int(text)
+    #: warnings about the settings, printed once :func:`preflight` has accepted them
+    notes: list[str] = field(default_factory=list)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``train.py`` (every flag documented in its help)."""
-    p = argparse.ArgumentParser(
+    p = OneLineArgumentParser(
         prog="train.py",
         description="Train SB3 PPO (MlpPolicy) on PiezoTail-v0 with VecNormalize, periodic evaluation, "
-        "checkpoints and CSV logs. Ctrl-C saves a usable checkpoint (model.zip + vecnormalize.pkl) in --out.",
+        "checkpoints and CSV logs. Every setting is checked before training starts. Ctrl-C (SIGINT) or "
+        "SIGTERM stops at the next env step and commits a consistent checkpoint (model.zip + "
+        "vecnormalize.pkl + checkpoint.json, written atomically) in --out; signals during the save are "
+        "deferred, and a third signal interrupts a PPO update at once (the checkpoint is still committed).",
         epilog="Example: python train.py --task tradeoff --timesteps 200000 --n-envs 2 --seed 0 "
         "--out runs/t0 --env-kwargs harvest_weight=0.5 config.n_chordwise=4   |   resume: python train.py "
-        "--resume runs/t0 --timesteps 100000. Loading a model .zip or .pkl unpickles it: only load trusted "
-        "files. Details: docs/training.md.",
+        "--resume runs/t0 --timesteps 100000. Exit status: 0 finished; 2 a bad argument or a checkpoint "
+        "that cannot be resumed (one line on stderr); 130 stopped by SIGINT, 143 by SIGTERM (resumable). "
+        "Loading a model .zip or .pkl unpickles it: only load trusted files. Details: docs/training.md.",
     )
     p.add_argument(
         "--task",
@@ -95,38 +129,39 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--timesteps",
-        type=_positive_int,
+        type=int_in_range(1, MAX_TIMESTEPS),
         required=True,
         metavar="N",
-        help="environment steps (flapping cycles, summed over the envs) to train in this call; "
-        "on --resume, steps added to those already done",
+        help="environment steps (flapping cycles, summed over the envs) to train in this call, an integer "
+        "in [1, 1e12] (1e5 is accepted); on --resume, steps added to those already done",
     )
     p.add_argument(
         "--n-envs",
-        type=_positive_int,
+        type=int_in_range(1, MAX_ENVS),
         default=None,
         metavar="N",
-        help="parallel environments (default: min(8, CPU count); on --resume: the run's)",
+        help=f"parallel environments, 1 to {MAX_ENVS} (default: min(8, CPU count); on --resume: the run's)",
     )
     p.add_argument(
         "--seed",
-        type=int,
+        type=int_in_range(0, MAX_SEED),
         default=None,
-        help="seed of PPO and of env i (seed + i) (default: 0; on --resume: the run's seed + "
-        "the session number, so a resumed run sees new episodes)",
+        help=f"seed of PPO and of env i (seed + i), in [0, {MAX_SEED}] (default: 0; on --resume: the run's "
+        "seed + the session number, so a resumed run sees new episodes)",
     )
     p.add_argument(
         "--out",
         type=Path,
         default=None,
         metavar="DIR",
-        help="run folder for models, checkpoints, logs and run_config.json (default: "
-        "runs/<task>_seed<seed>; on --resume: the resumed run's folder)",
+        help="run folder for models, checkpoints, logs and run_config.json, created if needed and checked "
+        "writable before training (default: runs/<task>_seed<seed>; on --resume: the resumed run's folder)",
     )
     p.add_argument(
         "--env-id",
         default=None,
-        help=f"Gymnasium id to train on (default: {DEFAULT_ENV_ID}; 'module:Id' imports module)",
+        help=f"Gymnasium id to train on (default: {DEFAULT_ENV_ID}; 'module:Id' imports module; checked by "
+        "building and resetting the env before training)",
     )
     p.add_argument(
         "--env-kwargs",
@@ -135,14 +170,15 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="env constructor arguments; VALUE is a Python literal (ast.literal_eval) or a bare "
         "word; nested keys with dots: harvest_weight=0.5 config.n_chordwise=4 "
-        "frequency_range_hz=(2.0,13.0) fidelity=fast (on --resume: merged into the run's)",
+        "frequency_range_hz=(2.0,13.0) fidelity=fast (on --resume: merged into the run's); the env "
+        "must accept them (it is built and reset before training)",
     )
     p.add_argument(
         "--max-episode-steps",
-        type=_positive_int,
+        type=int_in_range(1, 10**7),
         default=None,
         metavar="N",
-        help="episode length in env steps (default: the registration's, 64)",
+        help="episode length in env steps, 1 to 1e7 (default: the registration's, 64)",
     )
     p.add_argument(
         "--hyperparams",
@@ -151,8 +187,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="override the task's PPO settings in agents/hyperparams.py (same syntax as "
         "--env-kwargs): gamma=0.99 n_steps=512 policy_kwargs.net_arch=[32,32] "
-        "normalize.norm_reward=False; on --resume only settings that do not change the "
-        "network (learning_rate, n_steps, ent_coef, ...)",
+        "normalize.norm_reward=False; values are range-checked (n_steps >= 1, batch_size >= 2, "
+        "0 < gamma <= 1, ...) and PPO is built with them before training; on --resume only settings that "
+        "do not change the network (learning_rate, n_steps, ent_coef, ...; not policy or policy_kwargs)",
     )
     p.add_argument(
         "--vec-env",
@@ -163,46 +200,54 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--eval-freq",
-        type=_non_negative_int,
+        type=int_in_range(0, MAX_TIMESTEPS),
         default=10_000,
         metavar="N",
-        help="evaluate the deterministic policy every N total steps; 0 disables (default 10000)",
+        help="evaluate the deterministic policy every N total steps; 0 disables (default 10000); a new "
+        "best model is committed with its statistics in best/",
     )
     p.add_argument(
         "--eval-episodes",
-        type=_positive_int,
+        type=int_in_range(1, 10**6),
         default=5,
         metavar="N",
-        help="episodes per evaluation (default 5)",
+        help="episodes per evaluation, >= 1 (default 5)",
     )
     p.add_argument(
         "--checkpoint-freq",
-        type=_non_negative_int,
+        type=int_in_range(0, MAX_TIMESTEPS),
         default=20_000,
         metavar="N",
-        help="save checkpoints/ppo_<N>_steps.zip + statistics every N total steps; 0 disables "
-        "(default 20000)",
+        help="commit checkpoints/ppo_<N>_steps.zip + ppo_vecnormalize_<N>_steps.pkl + ppo_<N>_steps.json "
+        "every N total steps; 0 disables (default 20000)",
     )
     p.add_argument(
         "--resume",
         type=Path,
         default=None,
         metavar="PATH",
-        help="continue from a run folder (its model.zip), a best/ folder or a checkpoint .zip, "
-        "with its VecNormalize statistics (trusted files only: loading unpickles them)",
+        help="continue from a run folder (its model.zip), a best/ folder or a checkpoint .zip, with its "
+        "VecNormalize statistics; refused (exit 2) when they are not the pair its manifest (checkpoint.json, "
+        "ppo_<N>_steps.json) committed, or fail to load. Folders written before manifests (e.g. "
+        "agents/pretrained/) load with a warning (trusted files only: loading unpickles them)",
     )
     p.add_argument(
         "--overwrite",
         action="store_true",
-        help="allow --out to be a folder that already holds a run (its files are replaced)",
+        help="allow --out to be a folder that already holds a run (its checkpoints are removed when "
+        "training starts and its other files replaced)",
     )
-    p.add_argument("--device", default="cpu", help="torch device for PPO (default cpu: best for MlpPolicy)")
+    p.add_argument(
+        "--device",
+        default="cpu",
+        help="torch device for PPO: cpu, cuda, cuda:N, mps or auto (default cpu: best for MlpPolicy)",
+    )
     p.add_argument(
         "--torch-threads",
-        type=_positive_int,
+        type=int_in_range(1, 1024),
         default=1,
         metavar="N",
-        help="torch threads of the trainer process (default 1; each env worker uses one)",
+        help="torch threads of the trainer process, 1 to 1024 (default 1; each env worker uses one)",
     )
     p.add_argument(
         "--progress-bar",
@@ -227,29 +272,56 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def resolve_settings(args: argparse.Namespace) -> TrainSettings:
+def resolve_settings(args: argparse.Namespace) -> TrainSettings:  # noqa: C901 - one branch per option
     """Settings from parsed arguments (and the resumed run's configuration).
 
     :param args: from :func:`build_parser`.
     :return: the settings.
-    :raises ValueError: on bad ``KEY=VALUE`` pairs or hyperparameters, or an occupied ``--out``.
+    :raises ValueError: on bad ``KEY=VALUE`` pairs or hyperparameters, an occupied ``--out``, or a
+        checkpoint to resume whose model and statistics are not a committed pair (naming the option).
     :raises FileNotFoundError: when ``--resume`` names nothing loadable.
     """
     env_overrides = parse_kv_pairs(args.env_kwargs, option="--env-kwargs")
     hp_overrides = parse_kv_pairs(args.hyperparams, option="--hyperparams")
     saved: dict[str, Any] = {}
-    resume = stats = None
+    resume = stats = files = None
+    resume_steps = None
+    notes: list[str] = []
     if args.resume is not None:
-        files = resolve_model_files(args.resume)
-        resume, stats = files.model, files.vec_normalize
+        try:
+            files = resolve_model_files(args.resume)
+        except FileNotFoundError as exc:
+            run_dir = find_run_dir(args.resume) if Path(args.resume).exists() else None
+            if run_dir is not None and "checkpoint_format" in load_run_config(run_dir):
+                raise FileNotFoundError(f"--resume: {run_dir} holds no committed checkpoint (the run was "
+                                        "stopped before its first save); start it again with --out "
+                                        f"{run_dir} --overwrite") from None  # fmt: skip
+            raise FileNotFoundError(f"--resume: {exc}") from None
+        try:
+            saved = load_run_config(files.run_dir)
+            ckpt = verify_checkpoint(files)
+        except ValueError as exc:  # InconsistentCheckpointError included
+            raise ValueError(f"--resume: {exc}") from None
+        resume, stats, resume_steps = ckpt.model, ckpt.vec_normalize, ckpt.num_timesteps
         if not stats.is_file():  # fail before starting any worker
-            raise FileNotFoundError(f"VecNormalize statistics {stats} for {resume} do not exist; resume from "
-                                    "a run folder or a checkpoint saved by train.py")  # fmt: skip
-        saved = load_run_config(files.run_dir)
+            raise FileNotFoundError(f"--resume: VecNormalize statistics {stats} for {resume} do not exist; "
+                                    "resume from a run folder or a checkpoint saved by train.py")  # fmt: skip
+        if ckpt.manifest is None:
+            notes.append(f"warning: {resume} has no checkpoint manifest (written before train.py had them), "
+                         f"so nothing shows that {stats.name} belongs to it")  # fmt: skip
+        for given, used in ((files.model, resume), (files.vec_normalize, stats)):
+            if given != used:
+                notes.append(f"warning: {given} does not match {ckpt.manifest}; using its committed copy "
+                             f"{used}")  # fmt: skip
         if not saved:
-            print(f"train.py: no {RUN_CONFIG} found near {args.resume}; using the command line's env "
-                  "settings", file=sys.stderr)  # fmt: skip
+            notes.append(f"no {RUN_CONFIG} found near {args.resume}; using the command line's env settings")
+        changed = sorted(k for k in hp_overrides if k in NETWORK_KEYS)
+        if changed:
+            raise ValueError(f"--hyperparams: {', '.join(changed)} shape(s) the network, which a resumed "
+                             "model cannot change; start a new run instead")  # fmt: skip
     task = args.task or saved.get("task", "tradeoff")
+    if task not in TASKS:
+        raise ValueError(f"--resume: the run's task {task!r} is none of {list(TASKS)}")
     if saved.get("task") not in (None, task):
         raise ValueError(f"--task {task} differs from the resumed run's task {saved['task']!r}")
     session = len(saved.get("sessions", []))
@@ -261,11 +333,17 @@ def resolve_settings(args: argparse.Namespace) -> TrainSettings:
         out = files.run_dir if files.run_dir is not None else resume.parent
     else:
         out = Path("runs") / f"{task}_seed{seed}"
-    if resume is None and not args.overwrite and ((out / RUN_CONFIG).exists() or (out / MODEL).exists()):
-        raise ValueError(f"{out} already holds a run; continue it with --resume {out}, choose another --out, "
-                         "or pass --overwrite")  # fmt: skip
-    hp_base = saved.get("hyperparams") if saved.get("hyperparams") else hyperparams_for(task)
-    hyperparams = hyperparams_for(task, deep_merge(hp_base, hp_overrides))
+    source = None if files is None else (files.run_dir or resume.parent)
+    in_place = source is not None and out.resolve() == source.resolve()
+    occupied = any((out / name).exists() for name in (RUN_CONFIG, MODEL, MANIFEST))
+    if occupied and not in_place and not args.overwrite:
+        hint = f"continue it with --resume {out}, " if resume is None else ""
+        raise ValueError(f"--out: {out} already holds a run; {hint}choose another --out, or pass --overwrite")
+    try:
+        hp_base = saved.get("hyperparams") if saved.get("hyperparams") else hyperparams_for(task)
+        hyperparams = hyperparams_for(task, deep_merge(hp_base, hp_overrides))
+    except ValueError as exc:
+        raise ValueError(f"--hyperparams: {exc}") from None
     env_kwargs = deep_merge(saved.get("env_kwargs", {}), env_overrides)
     max_steps = args.max_episode_steps
     if max_steps is None:
@@ -276,10 +354,77 @@ def resolve_settings(args: argparse.Namespace) -> TrainSettings:
         env_id=args.env_id or saved.get("env_id", DEFAULT_ENV_ID), env_kwargs=env_kwargs,
         max_episode_steps=max_steps, hyperparams=hyperparams, hyperparam_overrides=hp_overrides,
         vec_env=vec_env, eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
-        checkpoint_freq=args.checkpoint_freq, resume=resume, resume_vec_normalize=stats, device=args.device,
+        checkpoint_freq=args.checkpoint_freq, resume=resume, resume_vec_normalize=stats,
+        resume_num_timesteps=resume_steps, clear_out=occupied and not in_place, device=args.device,
         torch_threads=args.torch_threads, progress_bar=args.progress_bar, tensorboard=args.tensorboard,
-        verbose=args.verbose, history=list(saved.get("sessions", [])),
+        verbose=args.verbose, history=list(saved.get("sessions", [])), notes=notes,
     )  # fmt: skip
+
+
+def preflight(s: TrainSettings) -> None:  # noqa: C901 - one check per setting, in order
+    """Check every setting before training starts, the way training will use it: the ranges of the
+    seed and env count, the device, the env (built and reset with the settings), PPO (built with the
+    hyperparameters, or the resumed checkpoint loaded onto the env) and ``--out`` (created, written).
+
+    :param s: the settings.
+    :raises ValueError: for the first bad setting, naming its option and what is allowed.
+    """
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.utils import get_device
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from agents.checkpoints import load_model, load_vec_normalize
+    from agents.envs import make_env
+
+    if not 0 <= s.seed <= MAX_SEED:
+        raise ValueError(f"--seed must be an integer in [0, {MAX_SEED}], got {s.seed}")
+    if not 1 <= s.n_envs <= MAX_ENVS:
+        raise ValueError(f"--n-envs must be an integer in [1, {MAX_ENVS}], got {s.n_envs}")
+    try:
+        check_rollout(s.hyperparams, s.n_envs)
+    except ValueError as exc:
+        raise ValueError(f"--hyperparams: {exc}") from None
+    try:
+        get_device(s.device)
+    except (RuntimeError, TypeError, ValueError):
+        raise ValueError(f"--device must be cpu, cuda, cuda:N, mps or auto, got {s.device!r}") from None
+    try:
+        env = make_env(s.env_id, s.task, s.env_kwargs, s.max_episode_steps)
+    except ValueError as exc:
+        option = "--env-id" if str(exc).startswith("unknown env id") else "--env-kwargs"
+        raise ValueError(f"{option}: {exc}") from None
+    try:
+        try:
+            env.reset(seed=s.seed)
+        except Exception as exc:  # the env's own checks, or a solver that cannot start
+            raise ValueError(f"--env-kwargs: {s.env_id} fails to reset with {s.env_kwargs}: "
+                             f"{type(exc).__name__}: {one_line(exc)}") from None  # fmt: skip
+        venv = DummyVecEnv([lambda: env])
+        policy, ppo_kwargs, norm_kwargs = split_hyperparams(s.hyperparams)
+        if s.resume is None:
+            # one env here: n_steps * n_envs >= 2 is checked above, so let one env have 2 steps
+            check_kwargs = {**ppo_kwargs, "n_steps": max(2, int(ppo_kwargs.get("n_steps", 2048)))}
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    PPO(policy, VecNormalize(venv, **norm_kwargs), seed=s.seed, device=s.device, verbose=0,
+                        **check_kwargs)  # fmt: skip
+            except Exception as exc:  # SB3's and torch's own checks
+                raise ValueError(f"--hyperparams: PPO rejects these settings: {type(exc).__name__}: "
+                                 f"{one_line(exc)}") from None  # fmt: skip
+        else:
+            try:
+                vec_normalize = load_vec_normalize(s.resume_vec_normalize, venv)
+                _, ppo_overrides, _ = split_hyperparams({"normalize": {}, **s.hyperparam_overrides})
+                model = load_model(s.resume, env=vec_normalize, device=s.device, **ppo_overrides)
+            except (ValueError, FileNotFoundError) as exc:
+                raise ValueError(f"--resume: {exc}") from None
+            if s.resume_num_timesteps is not None and model.num_timesteps != s.resume_num_timesteps:
+                raise ValueError(f"--resume: {s.resume} holds {model.num_timesteps} steps but its manifest "
+                                 f"records {s.resume_num_timesteps}: not the committed model")  # fmt: skip
+    finally:
+        env.close()
+    check_output_dir(s.out, "--out")
 
 
 def _versions() -> dict[str, str]:
@@ -306,18 +451,39 @@ def _write_run_config(s: TrainSettings, sessions: list[dict], num_timesteps: int
         "max_episode_steps": s.max_episode_steps,
         "hyperparams": s.hyperparams, "seed": sessions[0]["seed"],
         "n_envs": s.n_envs, "vec_env": s.vec_env, "num_timesteps": num_timesteps, "status": status,
-        "sessions": sessions, "versions": _versions(),
+        "checkpoint_format": CHECKPOINT_FORMAT, "sessions": sessions, "versions": _versions(),
     }  # fmt: skip
-    path = s.out / RUN_CONFIG
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(jsonable(cfg), indent=2) + "\n")
-    os.replace(tmp, path)
+    with stopping.critical():
+        atomic_write_bytes(s.out / RUN_CONFIG, (json.dumps(jsonable(cfg), indent=2) + "\n").encode())
 
 
 def _save(model, vec_normalize, folder: Path) -> None:
-    folder.mkdir(parents=True, exist_ok=True)
-    model.save(str(folder / MODEL))
-    vec_normalize.save(str(folder / VEC_NORMALIZE))
+    """Commit ``model`` + its statistics in ``folder`` (atomically; see :func:`commit_checkpoint`)."""
+    commit_checkpoint(folder, model, vec_normalize)
+
+
+def _close_env(env) -> None:
+    """Close a VecEnv, also after a ``KeyboardInterrupt`` inside ``step_wait`` left some workers' replies
+    unread (SB3's ``close`` would then wait for replies that were already read)."""
+    if env is None:
+        return
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    base = env
+    while not isinstance(base, SubprocVecEnv) and hasattr(base, "venv"):
+        base = base.venv
+    if isinstance(base, SubprocVecEnv) and base.waiting and not base.closed:
+        for remote in base.remotes:
+            try:
+                if remote.poll(2.0):
+                    remote.recv()
+            except (EOFError, OSError):
+                pass
+        base.waiting = False
+    try:
+        env.close()
+    except (EOFError, BrokenPipeError, ConnectionResetError, OSError):  # workers already gone
+        pass
 
 
 def _logger_formats(s: TrainSettings) -> list[str]:
@@ -329,23 +495,34 @@ def _logger_formats(s: TrainSettings) -> list[str]:
     return formats
 
 
-def train(s: TrainSettings, callbacks: Sequence[Any] = ()) -> int:
-    """Run one training session and save ``model.zip`` + ``vecnormalize.pkl`` in ``s.out``.
+def train(s: TrainSettings, callbacks: Sequence[Any] = ()) -> int:  # noqa: C901 - the session, in order
+    """Run one training session and commit ``model.zip`` + ``vecnormalize.pkl`` in ``s.out``.
 
-    :param s: the settings.
+    SIGINT / SIGTERM (handled here unless :func:`main` or ``train.py`` already does) end training at the
+    next env step; the checkpoint is committed with signals deferred.
+
+    :param s: the settings (see :func:`preflight` for checking them first).
     :param callbacks: extra SB3 callbacks (appended after the built-in ones).
-    :return: 0 when finished, 130 when interrupted by Ctrl-C (a usable checkpoint is saved either way).
+    :return: 0 when finished, 130 when stopped by SIGINT or ``KeyboardInterrupt``, 143 by SIGTERM (a
+        consistent checkpoint is committed either way).
     """
     import torch
     from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.callbacks import EvalCallback
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from agents.callbacks import PhysicsLoggerCallback, SaveVecNormalizeCallback, TqdmProgressCallback
+    from agents.callbacks import (
+        AtomicCheckpointCallback,
+        CommitBestCallback,
+        PhysicsLoggerCallback,
+        StoppableCallbackList,
+        TqdmProgressCallback,
+    )
     from agents.checkpoints import load_model, load_vec_normalize
     from agents.envs import make_vec_env
 
+    installed_here = stopping.install()
     torch.set_num_threads(s.torch_threads)
     s.out.mkdir(parents=True, exist_ok=True)
     session = len(s.history)
@@ -353,9 +530,10 @@ def train(s: TrainSettings, callbacks: Sequence[Any] = ()) -> int:
     policy, ppo_kwargs, norm_kwargs = split_hyperparams(s.hyperparams)
     env_args = {"env_id": s.env_id, "task": s.task, "env_kwargs": s.env_kwargs,
                 "max_episode_steps": s.max_episode_steps}  # fmt: skip
-    venv = make_vec_env(s.n_envs, s.seed, vec_env=s.vec_env, monitor_dir=str(log_dir / "monitor"), **env_args)
-    eval_venv = None
+    venv = eval_venv = None
     try:
+        venv = make_vec_env(s.n_envs, s.seed, vec_env=s.vec_env, monitor_dir=str(log_dir / "monitor"),
+                            **env_args)  # fmt: skip
         if s.resume is not None:
             vec_normalize = load_vec_normalize(s.resume_vec_normalize, venv)
             vec_normalize.training = True
@@ -373,9 +551,8 @@ def train(s: TrainSettings, callbacks: Sequence[Any] = ()) -> int:
 
         cbs: list[Any] = [PhysicsLoggerCallback()]
         if s.checkpoint_freq > 0:
-            cbs.append(CheckpointCallback(save_freq=max(s.checkpoint_freq // s.n_envs, 1),
-                                          save_path=str(s.out / "checkpoints"), name_prefix="ppo",
-                                          save_vecnormalize=True, verbose=s.verbose))  # fmt: skip
+            cbs.append(AtomicCheckpointCallback(max(s.checkpoint_freq // s.n_envs, 1), s.out / "checkpoints",
+                                                name_prefix="ppo", verbose=s.verbose))  # fmt: skip
         if s.eval_freq > 0:
             # statistics copied from the training env at each evaluation (EvalCallback syncs them)
             eval_venv = VecNormalize(
@@ -385,8 +562,8 @@ def train(s: TrainSettings, callbacks: Sequence[Any] = ()) -> int:
             )  # fmt: skip
             cbs.append(EvalCallback(
                 eval_venv, n_eval_episodes=s.eval_episodes, eval_freq=max(s.eval_freq // s.n_envs, 1),
-                log_path=str(log_dir / "eval"), best_model_save_path=str(s.out / "best"), deterministic=True,
-                callback_on_new_best=SaveVecNormalizeCallback(str(s.out / "best")), verbose=s.verbose,
+                log_path=str(log_dir / "eval"), best_model_save_path=None, deterministic=True,
+                callback_on_new_best=CommitBestCallback(s.out / "best"), verbose=s.verbose,
             ))  # fmt: skip
         use_rich = s.progress_bar and importlib.util.find_spec("rich") is not None
         if s.progress_bar and not use_rich:
@@ -394,57 +571,85 @@ def train(s: TrainSettings, callbacks: Sequence[Any] = ()) -> int:
         cbs.extend(callbacks)
 
         started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+        start_steps = int(model.num_timesteps)
         record = {"session": session, "seed": s.seed, "started_utc": started,
-                  "timesteps_requested": s.timesteps, "start_num_timesteps": int(model.num_timesteps),
+                  "timesteps_requested": s.timesteps, "start_num_timesteps": start_steps,
                   "resumed_from": None if s.resume is None else str(s.resume), "n_envs": s.n_envs,
                   "log_dir": str(log_dir.relative_to(s.out)),
                   "hyperparam_overrides": s.hyperparam_overrides}  # fmt: skip
         sessions = [*s.history, record]
-        _write_run_config(s, sessions, int(model.num_timesteps), "running")
+        if s.clear_out:  # --overwrite: the old run's checkpoints must not pair with this run
+            with stopping.critical():
+                clear_checkpoints(s.out)
+        _write_run_config(s, sessions, start_steps, "running")
+        target = s.timesteps if s.resume is None else start_steps + s.timesteps
         status, code = "finished", 0
         try:
-            model.learn(total_timesteps=s.timesteps, callback=CallbackList(cbs),
-                        reset_num_timesteps=s.resume is None, progress_bar=use_rich)  # fmt: skip
+            if not stopping.stop_requested():
+                with stopping.forcible():
+                    model.learn(total_timesteps=s.timesteps, callback=StoppableCallbackList(cbs),
+                                reset_num_timesteps=s.resume is None, progress_bar=use_rich)  # fmt: skip
         except KeyboardInterrupt:
-            status, code = "interrupted", EXIT_INTERRUPTED
-            print(f"\ntrain.py: interrupted at {model.num_timesteps} steps; saving {s.out / MODEL} and "
-                  f"{s.out / VEC_NORMALIZE} (continue with --resume {s.out})", file=sys.stderr)  # fmt: skip
+            status, code = "interrupted", stopping.exit_code(EXIT_INTERRUPTED)
         except Exception:  # save what there is, then let the error through
-            record.update(status="crashed", end_num_timesteps=int(model.num_timesteps))
-            _save(model, vec_normalize, s.out)
-            _write_run_config(s, sessions, int(model.num_timesteps), "crashed")
+            with stopping.critical():
+                record.update(status="crashed", end_num_timesteps=int(model.num_timesteps))
+                _save(model, vec_normalize, s.out)
+                _write_run_config(s, sessions, int(model.num_timesteps), "crashed")
             raise
-        _save(model, vec_normalize, s.out)
-        record.update(status=status, end_num_timesteps=int(model.num_timesteps))
-        _write_run_config(s, sessions, int(model.num_timesteps), status)
+        else:
+            if stopping.stop_requested() and model.num_timesteps < target:
+                status, code = "interrupted", stopping.exit_code(EXIT_INTERRUPTED)
+        with stopping.critical():
+            _save(model, vec_normalize, s.out)
+            record.update(status=status, end_num_timesteps=int(model.num_timesteps))
+            if stopping.received() is not None:
+                record["signal"] = signal.Signals(stopping.received()).name
+            _write_run_config(s, sessions, int(model.num_timesteps), status)
+        if status == "interrupted":
+            print(f"\ntrain.py: interrupted at {model.num_timesteps} steps; committed {s.out / MODEL} with "
+                  f"{s.out / VEC_NORMALIZE} (continue with --resume {s.out})", file=sys.stderr)  # fmt: skip
         model.logger.close()
         if s.verbose:
             print(f"train.py: {status} at {model.num_timesteps} steps; model in {s.out / MODEL}")
         return code
     finally:
         for env in (eval_venv, venv):
-            if env is not None:
-                try:
-                    env.close()
-                except (EOFError, BrokenPipeError, ConnectionResetError, OSError):  # workers already gone
-                    pass
+            _close_env(env)
+        if installed_here:
+            stopping.uninstall()
 
 
 def main(argv: Sequence[str] | None = None, callbacks: Sequence[Any] = ()) -> int:
-    """Entry point of ``train.py``.
+    """Entry point of ``train.py``: parse, resolve and check every setting (:func:`preflight`), then train.
 
     :param argv: command-line arguments (None: ``sys.argv[1:]``).
     :param callbacks: extra SB3 callbacks (for tests and scripts).
-    :return: the exit status (0 done, 130 interrupted; 2 for bad arguments, via argparse).
+    :return: the exit status (0 done, 130 / 143 stopped by SIGINT / SIGTERM).
+    :raises SystemExit: with status 2 and one line on stderr for a bad argument or a checkpoint that
+        cannot be resumed.
     """
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    installed_here = stopping.install()
     try:
-        settings = resolve_settings(args)
-    except (ValueError, FileNotFoundError) as exc:
-        parser.error(str(exc))
-    return train(settings, callbacks)
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        try:
+            settings = resolve_settings(args)
+            preflight(settings)
+        except (ValueError, FileNotFoundError) as exc:
+            parser.fail(exc)
+        for note in settings.notes:
+            print(f"{parser.prog}: {note}", file=sys.stderr)
+        return train(settings, callbacks)
+    finally:
+        if installed_here:
+            stopping.uninstall()
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    stopping.install("train.py")
+    try:
+        code = main()
+    finally:  # a late signal must not turn the exit status into -2 / -15
+        stopping.ignore_for_exit()
+    sys.exit(code)

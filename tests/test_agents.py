@@ -134,9 +134,9 @@ def test_refuses_to_overwrite_a_run(trained_run):
 
 # ---------------------------------------------------------------------------- training
 def test_smoke_training_gives_a_loadable_model_that_evaluates(trained_run, tmp_path, capsys):
-    for rel in ("model.zip", "vecnormalize.pkl", "run_config.json", "best/best_model.zip",
-                "best/vecnormalize.pkl", "checkpoints/ppo_64_steps.zip",
-                "checkpoints/ppo_vecnormalize_64_steps.pkl",
+    for rel in ("model.zip", "vecnormalize.pkl", "checkpoint.json", "run_config.json", "best/best_model.zip",
+                "best/vecnormalize.pkl", "best/checkpoint.json", "checkpoints/ppo_64_steps.zip",
+                "checkpoints/ppo_vecnormalize_64_steps.pkl", "checkpoints/ppo_64_steps.json",
                 "logs/run_000/progress.csv", "logs/run_000/monitor/0.monitor.csv",
                 "logs/run_000/monitor/1.monitor.csv"):  # fmt: skip
         assert (trained_run / rel).is_file(), rel
