@@ -73,7 +73,7 @@ class PiezoTailEnv(gym.Env):
     | 3, 4 | sin phi, cos phi at the end of the step | - | - |
     | 5 | mean thrust over the step | / ``thrust_reference_n`` | N |
     | 6 | lateral force amplitude | / (10 ``thrust_reference_n``) | N |
-    | 7 | mean input power (eq. 32) | / ``power_reference_w`` | W |
+    | 7 | mean input power (eq. 32) | / (``input_power_scale`` ``power_reference_w``) | W |
     | 8 | mean harvested power V^2/R | / ``harvest_reference_w`` | W |
     | 9 | RMS voltage | / 10 V | V |
 
@@ -116,20 +116,23 @@ class PiezoTailEnv(gym.Env):
     TailConfig fields), ``cycles_per_step`` (1.0), ``transition_cycles`` (0.5), ``spin_up_cycles``
     (2.0), ``steps_per_cycle`` (48: solver steps per flapping cycle on a fidelity with a variable
     time step, e.g. "accurate"; on the others, per cycle at the highest frequency, a fixed step), the
-    action
-    ranges above, ``thrust_weight`` (1.0), ``harvest_weight`` (1.0), ``effort_weight`` (0.2),
+    action ranges above, ``thrust_weight`` (1.0), ``harvest_weight`` (1.0), ``effort_weight`` (0.2),
     ``tracking_weight`` (4.0), ``thrust_demand_range`` ((0.1, 0.8), thrust coefficients),
     ``demand_segment_steps`` ((6, 16)), ``flow_speed_range`` (None = the config's U_inf),
-    ``harvest_reference_w`` (1e-2), ``failure_penalty`` (10.0), ``render_mode`` (None, "rgb_array":
-    ``render()`` returns the current frame; "rgb_array_list": the frames drawn during the steps
-    since the last call, the form ``gymnasium.wrappers.RecordVideo`` records; "human": a window),
-    ``render_frames_per_cycle`` (8: frames per flapping cycle in "rgb_array_list" and "human").
+    ``harvest_reference_w`` (1e-2), ``input_power_scale`` (5.0), ``failure_penalty`` (10.0),
+    ``render_mode`` (None; "rgb_array": ``render()`` returns the current frame; "rgb_array_list":
+    the frames drawn during the steps since the last call, the form
+    ``gymnasium.wrappers.RecordVideo`` records; "human": a window), ``render_frames_per_cycle``
+    (8: frames per flapping cycle in "rgb_array_list" and "human").
 
     ## Version History
     * v0: first version; ``fidelity="fast"`` is the default (the reference UVLM with
       ``fidelity="reference"``); ``fidelity="accurate"`` added, on which every cycle has
       ``steps_per_cycle`` steps. Amplitude observations (6, 10, 11) include the step's start
-      sample with a parabolic peak refinement (``piezotail_env.diagnostics``).
+      sample with a parabolic peak refinement (``piezotail_env.diagnostics``). Observation 7 (input
+      power) is divided by ``input_power_scale`` = 5: at 1 (the earlier scale) it was clipped at 10
+      in 20 % of random steps on the linear model, 11 % on the accurate one; at 5 never (largest
+      5.5 in 1,500 random steps). ``render_mode="rgb_array_list"``.
     """
 
     #: render_fps: one frame per env step in real time at the lowest frequency of the default range
@@ -156,6 +159,7 @@ class PiezoTailEnv(gym.Env):
         demand_segment_steps: tuple[int, int] = (6, 16),
         flow_speed_range: tuple[float, float] | None = None,
         harvest_reference_w: float = 1e-2,
+        input_power_scale: float = 5.0,
         failure_penalty: float = 10.0,
         render_mode: str | None = None,
         render_frames_per_cycle: int = 8,
@@ -194,6 +198,9 @@ class PiezoTailEnv(gym.Env):
             self.flow_speed_range = check_range("flow_speed_range", flow_speed_range, 0.01, 5.0)
         #: scale of observation 8 and of the harvest reward (W): a finite power, 1 nW to 1 kW
         self.harvest_reference_w = check_real("harvest_reference_w", harvest_reference_w, 1e-9, 1e3)
+        #: observation 7 is the input power over input_power_scale * power_reference_w (5: the
+        #: action range's input power stays below 6 reference powers x 5, so it is not clipped)
+        self.input_power_scale = check_real("input_power_scale", input_power_scale, 1e-3, 1e3)
         self.failure_penalty = check_nonnegative("failure_penalty", failure_penalty)
         self.render_mode = render_mode
         #: frames drawn per flapping cycle during a step (render_mode "rgb_array_list" or "human")
@@ -423,7 +430,7 @@ class PiezoTailEnv(gym.Env):
             cmd[0], cmd[1], cmd[2], math.sin(ph), math.cos(ph),
             st["thrust_n"] / self.thrust_reference_n,
             st["lateral_force_amplitude_n"] / (10.0 * self.thrust_reference_n),
-            st["input_power_w"] / self.power_reference_w,
+            st["input_power_w"] / (self.input_power_scale * self.power_reference_w),
             st["harvested_power_w"] / self.harvest_reference_w,
             st["voltage_rms_v"] / 10.0,
             st["tip_amplitude_ratio"],

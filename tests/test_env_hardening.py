@@ -120,3 +120,18 @@ def test_documented_vector_env_forms_work_in_fresh_workers(method):
                          timeout=300)  # fmt: skip
     assert res.returncode == 0, res.stderr[-3000:]
     assert f"vector envs ok {method}" in res.stdout
+
+
+def test_the_input_power_observation_is_rarely_clipped():
+    """Observation 7 over random commands on the default env stays inside the +-10 clip (it was
+    clipped in 20 % of the steps before input_power_scale)."""
+    env = gym.make("PiezoTail-v0")
+    env.reset(seed=2)
+    rng = np.random.default_rng(2)
+    clipped = 0
+    for _ in range(300):
+        obs, _, term, trunc, _ = env.step(rng.uniform(-1, 1, 3).astype(np.float32))
+        clipped += abs(obs[7]) >= 10.0
+        if term or trunc:
+            env.reset()
+    assert clipped / 300 < 0.01
