@@ -10,7 +10,7 @@ Every argument is checked before any rollout: a bad one is one line on stderr an
 Writes to ``--out``: ``episodes.csv`` (one row per episode), ``steps.csv`` (every step),
 ``summary.json`` (settings, episodes, mean and std), ``episode.png`` (the three commands, thrust vs
 demand and harvested power over the first episode), ``learning_curve.png`` (from the run's Monitor and
-progress CSVs) and, with ``--video``, a GIF of the first episode.
+progress CSVs) and, with ``--video``, an MP4 (RecordVideo) or GIF of the first episode.
 """
 
 from __future__ import annotations
@@ -19,7 +19,9 @@ import argparse
 import csv
 import importlib.util
 import json
+import os
 import sys
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -476,9 +478,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--video",
         type=Path,
         default=None,
-        metavar="OUT.gif",
-        help="also render the first episode (render_mode='rgb_array') to a GIF (needs pillow); the name "
-        "must end in .gif and its folder be writable (checked first)",
+        metavar="OUT.mp4|OUT.gif",
+        help="also record the first episode (render_mode='rgb_array_list': frames within every step) "
+        "as an MP4 through gymnasium's RecordVideo (needs the 'video' extra, moviepy) or a GIF (needs "
+        "pillow); its folder must be writable (checked first)",
     )
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument(
@@ -508,10 +511,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _check_video(path: Path) -> None:
-    if path.suffix.lower() != ".gif":
-        raise ValueError(f"--video: the file name must end in .gif, got {path}")
+    if path.suffix.lower() not in (".gif", ".mp4"):
+        raise ValueError(f"--video: the file name must end in .mp4 or .gif, got {path}")
+    if path.suffix.lower() == ".mp4" and importlib.util.find_spec("moviepy") is None:
+        raise ValueError("--video: an .mp4 needs moviepy (pip install -e '.[video]'); or give a .gif")
     if path.is_dir():
-        raise ValueError(f"--video: {path} is a folder; give a file name ending in .gif")
+        raise ValueError(f"--video: {path} is a folder; give a file name ending in .mp4 or .gif")
     check_output_dir(path.parent, "--video")
 
 
@@ -668,15 +673,33 @@ def _run(args: argparse.Namespace) -> int:  # noqa: C901 - checks first, then th
 
 
 def _video(args: argparse.Namespace, env_args: dict[str, Any], policy) -> None:
-    env = make_env(**env_args, render_mode="rgb_array")
+    """The first episode as a video: ``render_mode="rgb_array_list"`` (frames within every step, so
+    the tail moves); MP4 through ``gymnasium.wrappers.RecordVideo`` (the 'video' extra, moviepy) or
+    GIF with matplotlib's PillowWriter."""
+    path: Path = args.video
+    path.parent.mkdir(parents=True, exist_ok=True)
+    env = make_env(**env_args, render_mode="rgb_array_list")
+    fps = int(env.metadata.get("render_fps", 16))
+    if path.suffix.lower() == ".mp4":
+        from gymnasium.wrappers import RecordVideo
+
+        with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
+            folder = Path(tmp) / "video"  # a new folder: RecordVideo warns about an existing one
+            rec = RecordVideo(env, str(folder), episode_trigger=lambda i: i == 0, name_prefix="episode")
+            try:
+                run_episode(rec, policy, args.seed)
+            finally:
+                rec.close()
+            os.replace(folder / "episode-episode-0.mp4", path)
+        print(f"wrote {path}")
+        return
     try:
         ep = run_episode(env, policy, args.seed, render=True)
-        fps = int(env.metadata.get("render_fps", 4))
     finally:
         env.close()
-    args.video.parent.mkdir(parents=True, exist_ok=True)
-    if write_gif(ep.frames, args.video, fps=fps):
-        print(f"wrote {args.video}")
+    frames = [f for chunk in ep.frames for f in chunk]  # render() returns the frames since the last call
+    if write_gif(frames, path, fps=fps):
+        print(f"wrote {path}")
 
 
 if __name__ == "__main__":

@@ -96,7 +96,7 @@ def test_out_must_be_a_writable_folder(tmp_path, capsys):
 
 
 def test_video_is_checked_before_anything_runs(tmp_path, capsys):
-    for video, what in ((tmp_path, "must end in .gif"), (tmp_path / "v.mp4", ".gif"),
+    for video, what in ((tmp_path, "must end in .mp4 or .gif"), (tmp_path / "v.avi", ".mp4 or .gif"),
                         (tmp_path / "afile" / "v.gif", "--video")):  # fmt: skip
         (tmp_path / "afile").write_text("x")
         err = fails(["--baseline", "random", "--env-kwargs", *TINY_ENV, "--out", str(tmp_path / "e"),
@@ -188,3 +188,20 @@ def test_the_module_prints_one_line_and_no_traceback(tmp_path):
     res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert res.returncode == 2 and res.stderr.count("\n") == 1 and "Traceback" not in res.stderr
     assert "--command" in res.stderr
+
+
+@pytest.mark.parametrize("suffix", [".mp4", ".gif"])
+def test_the_episode_video_shows_the_motion(tmp_path, capsys, suffix):
+    """--video records frames within every step (render_mode='rgb_array_list'): an MP4 through
+    RecordVideo (the 'video' extra) or a GIF, with several frames per env step."""
+    pytest.importorskip("moviepy" if suffix == ".mp4" else "PIL")
+    video = tmp_path / f"episode{suffix}"
+    argv = ["--baseline", "random", "--env-kwargs", *TINY_ENV, "--out", str(tmp_path / "e"), "--video",
+            str(video), "--max-episode-steps", "3", "--episodes", "1", "--no-plots"]  # fmt: skip
+    rc = ev.main(argv)
+    assert rc == 0 and video.stat().st_size > 5_000
+    if suffix == ".gif":
+        from PIL import Image
+
+        with Image.open(video) as im:
+            assert im.n_frames >= 3 * 2  # 8 frames per cycle x 0.25 cycles per step x 3 steps
