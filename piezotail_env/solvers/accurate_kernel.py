@@ -45,6 +45,7 @@ from piezotail_env.fluid.uvlm.kernels import (
     wake_segments,
 )
 from piezotail_env.structure.newmark_kernels import (
+    add_old_level_share,
     balance_residual,
     circuit_history,
     circuit_voltage,
@@ -615,13 +616,8 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
                     acc += circuit_history(volt[0], bv0, theta_c, eta1, eta2) * bvec[i]
                 rhs0[i] = (1.0 - alpha_f) * (acc + kq[i])
             if damped:  # the old level's share of the balance: - alpha_f R^n - alpha_m M a^n
-                balance_residual(q, v, volt[0], forcing, c_mech, k_bend, k_geo, pitch_rate[0], theta_c, bvec,
-                                 has_circuit, r_old)
-                for i in range(n_dof):
-                    acc = -alpha_f * r_old[i]
-                    for j in range(n_dof):
-                        acc -= alpha_m * mass[i, j] * a[j]
-                    rhs0[i] += acc
+                add_old_level_share(q, v, a, volt[0], forcing, mass, c_mech, k_bend, k_geo, pitch_rate[0],
+                                    theta_c, bvec, has_circuit, alpha_m, alpha_f, r_old, rhs0)
             iters = 0
             residual = math.inf
             have_prev = False

@@ -12,6 +12,7 @@ from numba import njit
 
 from piezotail_env.jit import JIT_OPTIONS
 from piezotail_env.structure.newmark_kernels import (
+    add_old_level_share,
     balance_residual,
     circuit_history,
     circuit_voltage,
@@ -137,13 +138,8 @@ def run_interval(  # noqa: C901 - numba kernel: one flat loop nest on purpose (n
             for i in range(nd):
                 w_rhs[i] *= 1.0 - alpha_f
             if damped:  # the old level's share of the balance: - alpha_f R^n - alpha_m M a^n
-                balance_residual(q, v, volt[0], forcing, c_mech, k_bend, k_g, pitch_rate[0], theta_c, bvec,
-                                 has_circuit, r_old)
-                for i in range(nd):
-                    acc = -alpha_f * r_old[i]
-                    for j in range(nd):
-                        acc -= alpha_m * mass[i, j] * a[j]
-                    w_rhs[i] += acc
+                add_old_level_share(q, v, a, volt[0], forcing, mass, c_mech, k_bend, k_g, pitch_rate[0],
+                                    theta_c, bvec, has_circuit, alpha_m, alpha_f, r_old, w_rhs)
             lu_factor(w_s, w_piv)
             for i in range(nd):
                 w_x[i] = w_rhs[i]

@@ -15,6 +15,7 @@ __all__ = [
     "circuit_history",
     "circuit_voltage",
     "equilibrium_acceleration",
+    "add_old_level_share",
     "lu_factor",
     "lu_solve",
     "root_torque",
@@ -127,3 +128,19 @@ def equilibrium_acceleration(mass_inv, residual, out):
         for j in range(n):
             acc -= mass_inv[i, j] * residual[j]
         out[i] = acc
+
+
+@njit(**JIT_OPTIONS)
+def add_old_level_share(q, v, a, volt, forcing, mass, c_mech, k_bend, k_geo, theta_dot, theta_c, bvec,
+                        has_circuit, alpha_m, alpha_f, r_work, rhs):  # fmt: skip
+    """rhs += -alpha_f R^n - alpha_m M a^n: the old level's part of the generalized-alpha balance
+    (``structure.newmark``), R^n from :func:`balance_residual` (into ``r_work``)."""
+    balance_residual(
+        q, v, volt, forcing, c_mech, k_bend, k_geo, theta_dot, theta_c, bvec, has_circuit, r_work
+    )
+    n = q.shape[0]
+    for i in range(n):
+        acc = -alpha_f * r_work[i]
+        for j in range(n):
+            acc -= alpha_m * mass[i, j] * a[j]
+        rhs[i] += acc
