@@ -57,12 +57,12 @@ def test_record_video_writes_an_episode(tmp_path):
     from gymnasium.wrappers import RecordVideo
 
     env = gym.make("PiezoTail-v0", render_mode="rgb_array_list", render_frames_per_cycle=4)
-    env = RecordVideo(env, str(tmp_path), episode_trigger=lambda i: i == 0, name_prefix="tail")
+    env = RecordVideo(env, str(tmp_path / "videos"), episode_trigger=lambda i: i == 0, name_prefix="tail")
     env.reset(seed=0)
     for _ in range(3):
         env.step(np.zeros(3))
     env.close()
-    videos = list(tmp_path.glob("tail-episode-0.mp4"))
+    videos = list((tmp_path / "videos").glob("tail-episode-0.mp4"))
     assert videos and videos[0].stat().st_size > 5_000
 
 
