@@ -270,6 +270,13 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--fluid", choices=FLUID_MODELS, default="uvlm", help="fluid model (default uvlm)")
     w.add_argument("--wake", choices=WAKE_MODELS, default="prescribed", help="UVLM wake model")
     w.add_argument(
+        "--fidelity",
+        choices=FIDELITIES,
+        default="reference",
+        help="solver fidelity of every run (default reference): "
+        + "; ".join(f"'{n}' = {fidelity_info(n).summary}" for n in FIDELITIES).replace("%", "%%"),
+    )
+    w.add_argument(
         "--workers",
         type=int,
         default=None,
@@ -282,7 +289,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     rp = sub.add_parser(
         "reproduce",
-        help="regenerate the paper's figures 3, 5-11 and Table 2 (PNG + CSV)",
+        help="regenerate the paper's figures 3-11 and Table 2 (PNG + CSV)",
         description="One sweep over k (bare and unimorph) and R (unimorph) at theta0 = 8 deg, then "
         "every figure as PNG + CSV and reproduce.json (grids, run time) under --out. The exit "
         "status is 1 when every run failed.",
@@ -571,6 +578,7 @@ def _run_sweep(args: argparse.Namespace, cfg: TailConfig) -> int:
             "cycles": args.cycles,
             "fluid": args.fluid,
             "wake": args.wake,
+            "fidelity": args.fidelity,
         }  # fmt: skip
         for f in args.frequencies_hz
         for r in args.resistances

@@ -24,7 +24,7 @@ import numpy as np
 
 from piezotail_env.config import TailConfig
 
-__all__ = ["Case", "run_case", "run_sweep", "write_rows", "default_workers"]
+__all__ = ["Case", "check_case", "run_case", "run_sweep", "write_rows", "default_workers"]
 
 #: Arguments of a case forwarded to :func:`simulate` (the rest build the config).
 _SIM_KEYS = ("frequency_hz", "pitch_amplitude_deg", "load_resistance_ohm", "cycles", "fluid", "dt",
@@ -39,6 +39,21 @@ def default_workers() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover - not Linux
         return max(1, os.cpu_count() or 1)
+
+
+def check_case(case: Case) -> None:
+    """Refuse a case that is not a dict or has a key that is neither a :func:`simulate` argument nor
+    a TailConfig field (a misspelt key would otherwise be ignored and the run use the default)."""
+    if not isinstance(case, dict):
+        raise ValueError(
+            f"a sweep case must be a dict of simulate arguments and TailConfig fields, got {case!r}"
+        )
+    unknown = sorted(k for k in case if k not in _SIM_KEYS and k not in TailConfig.__dataclass_fields__)
+    if unknown:
+        raise ValueError(
+            f"unknown sweep case key(s) {unknown}: a case takes simulate's arguments {list(_SIM_KEYS)} "
+            "and TailConfig fields"
+        )
 
 
 def _config_of(case: Case, base: TailConfig) -> TailConfig:
@@ -56,6 +71,7 @@ def run_case(case: Case, base: TailConfig | None = None, histories: Sequence[str
     """
     from piezotail_env.simulate import simulate
 
+    check_case(case)
     cfg = _config_of(case, base or TailConfig())
     t0 = time.perf_counter()
     res = simulate(cfg, **{k: case[k] for k in _SIM_KEYS if k in case})
@@ -92,6 +108,8 @@ def run_sweep(
     summary; the sweep goes on.
     """
     cases = list(cases)
+    for c in cases:  # before any work: a bad key must not cost a sweep
+        check_case(c)
     workers = default_workers() if workers is None else max(1, int(workers))
     bar = None
     if progress:

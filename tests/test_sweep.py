@@ -59,3 +59,37 @@ def test_reproduce_quick_writes_every_figure_and_checks_the_claims(tmp_path):
             sim, ana = float(row["harvested_power_w"]), float(row["harvested_power_eq30_w"])
             assert sim == pytest.approx(ana, rel=0.05)
     assert (tmp_path / "table2_harvested_power.csv").exists()
+
+
+@pytest.mark.parametrize(
+    "case", [{"frequency_hz": 3.0, "fidelty": "fast"}, {"frequency": 3.0}, {"frequency_hz": 3.0, "bogus": 1}]
+)
+def test_unknown_case_keys_are_refused_before_any_run(case):
+    with pytest.raises(ValueError, match="unknown sweep case key"):
+        run_sweep([CASES[0], case], workers=1, progress=False)
+    with pytest.raises(ValueError, match="unknown sweep case key"):
+        run_case(case)
+
+
+def test_a_case_fidelity_is_honoured():
+    """A case asking for the linear model runs it (it was once silently the reference)."""
+    base = {"frequency_hz": 6.0, "cycles": 3, "fluid": "uvlm", "ramp_cycles": 1.0}
+    fast, ref = run_sweep(
+        [{**base, "fidelity": "fast"}, {**base, "fidelity": "medium"}], workers=1, progress=False
+    )
+    assert fast["summary"]["mean_newton_iterations"] == 1.0  # the linear model takes no iteration
+    assert ref["summary"]["mean_newton_iterations"] > 1.5
+
+
+def test_cli_sweep_takes_fidelity(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "s.csv"
+    argv = [sys.executable, "-m", "piezotail_env", "sweep", "--frequencies", "6", "--cycles", "2",
+            "--fidelity", "fast", "--out", str(out)]  # fmt: skip
+    res = subprocess.run(argv, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    with out.open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert rows[0]["fidelity"] == "fast" and float(rows[0]["mean_newton_iterations"]) == 1.0
