@@ -265,3 +265,19 @@ def test_bound_induction_sampled_every_other_step_keeps_the_cycle_means(piezo, k
     every_step = _env_step_cycle_means(piezo, k, amp, slow_wake_every=1, bound_every=1)
     sampled = _env_step_cycle_means(piezo, k, amp, slow_wake_every=1, bound_every=2)
     np.testing.assert_allclose(sampled, every_step, rtol=5e-3)
+
+
+def test_lattice_rebuilds_work_with_the_two_rate_far_wake():
+    """geometry_passes > 1 with refresh_far_wake re-evaluates the sampled far wake at the converged
+    lattice without corrupting its sample history (it once sampled twice at the same time and
+    divided by zero at step 11); the default sampling then agrees with every group at every step."""
+    cfg = pt.TailConfig()
+    f = cfg.frequency_hz(4.0)
+    thrust = []
+    for slow_every in (2, 1):
+        s = AccurateSolver(cfg, 2e4, pt.default_time_step(cfg, f))
+        s.geometry_passes, s.refresh_far_wake, s.slow_wake_every = 3, True, slow_every
+        means, _ = _last_cycle_means(s, cfg, 4.0, 8.0)
+        thrust.append(means[0])
+    assert np.isfinite(thrust).all()
+    assert thrust[0] == pytest.approx(thrust[1], rel=5e-3)

@@ -525,7 +525,26 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
                             t_now = t_clock[0] + dt
                             n_have = slow_state[0]
                             sample = n_have < 3 or slow_state[1] >= slow_every
-                            if sample:
+                            if gpass > 0:  # the refresh pass: exact at the converged lattice; a
+                                # sample taken this step (pass 0) is replaced, the history kept
+                                for p in range(kh):
+                                    for d in range(3):
+                                        vs_col[p, d] = 0.0
+                                for p in range(ph):
+                                    for d in range(3):
+                                        vs_mid[p, d] = 0.0
+                                induced_velocity(col_h, slow, core2, vs_col)
+                                induced_velocity(mids_h, slow, core2, vs_mid)
+                                if slow_state[1] == 0 and slow_t[2] == t_now:
+                                    slow_col[2] = vs_col
+                                    slow_mid[2] = vs_mid
+                                for p in range(kh):
+                                    for d in range(3):
+                                        vf_col_h[p, d] += vs_col[p, d]
+                                for p in range(ph):
+                                    for d in range(3):
+                                        vf_mid_h[p, d] += vs_mid[p, d]
+                            elif sample:
                                 for p in range(kh):
                                     for d in range(3):
                                         vs_col[p, d] = 0.0
