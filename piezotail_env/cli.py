@@ -69,6 +69,17 @@ def _is_negative_number_list(text: str) -> bool:
     return bool(parts)
 
 
+def _fidelity_option(p: argparse.ArgumentParser, what: str) -> None:
+    """--fidelity, its choices and their summaries from the solver registry."""
+    p.add_argument(
+        "--fidelity",
+        choices=FIDELITIES,
+        default="reference",
+        help=f"{what} (default reference): "
+        + "; ".join(f"'{n}' = {fidelity_info(n).summary}" for n in FIDELITIES).replace("%", "%%"),
+    )
+
+
 def _tail_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("tail (defaults: the paper's Table 1 unimorph)")
     g.add_argument(
@@ -198,13 +209,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="UVLM wake: 'prescribed' = convected with the free stream (default), "
         "'free' = with the local velocity",
     )
-    s.add_argument(
-        "--fidelity",
-        choices=FIDELITIES,
-        default="reference",
-        help="solver fidelity (default reference): "
-        + "; ".join(f"'{n}' = {fidelity_info(n).summary}" for n in FIDELITIES).replace("%", "%%"),
-    )
+    _fidelity_option(s, "solver fidelity")
     s.add_argument(
         "--dt",
         type=float,
@@ -269,13 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     w.add_argument("--fluid", choices=FLUID_MODELS, default="uvlm", help="fluid model (default uvlm)")
     w.add_argument("--wake", choices=WAKE_MODELS, default="prescribed", help="UVLM wake model")
-    w.add_argument(
-        "--fidelity",
-        choices=FIDELITIES,
-        default="reference",
-        help="solver fidelity of every run (default reference): "
-        + "; ".join(f"'{n}' = {fidelity_info(n).summary}" for n in FIDELITIES).replace("%", "%%"),
-    )
+    _fidelity_option(w, "solver fidelity of every run")
     w.add_argument(
         "--workers",
         type=int,

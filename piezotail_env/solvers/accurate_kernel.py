@@ -141,6 +141,16 @@ def _split_far(fseg, ng, ny, g_split, fast_buf, slow_buf):
     return fast, slow
 
 
+@njit(**JIT_OPTIONS)
+def _velocity_of(col, mids, seg, core2, v_col, v_mid):
+    """The velocity of the segments ``seg`` at the collocation points and the leg midpoints,
+    written into (not added to) ``v_col`` and ``v_mid``."""
+    v_col[:, :] = 0.0
+    v_mid[:, :] = 0.0
+    induced_velocity(col, seg, core2, v_col)
+    induced_velocity(mids, seg, core2, v_mid)
+
+
 @njit(inline="always", **JIT_OPTIONS)
 def _lagrange3(times, t):
     """The weights at time t of the quadratic through samples at times[0..2]."""
@@ -527,14 +537,7 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
                             sample = n_have < 3 or slow_state[1] >= slow_every
                             if gpass > 0:  # the refresh pass: exact at the converged lattice; a
                                 # sample taken this step (pass 0) is replaced, the history kept
-                                for p in range(kh):
-                                    for d in range(3):
-                                        vs_col[p, d] = 0.0
-                                for p in range(ph):
-                                    for d in range(3):
-                                        vs_mid[p, d] = 0.0
-                                induced_velocity(col_h, slow, core2, vs_col)
-                                induced_velocity(mids_h, slow, core2, vs_mid)
+                                _velocity_of(col_h, mids_h, slow, core2, vs_col, vs_mid)
                                 if slow_state[1] == 0 and slow_t[2] == t_now:
                                     slow_col[2] = vs_col
                                     slow_mid[2] = vs_mid
@@ -545,14 +548,7 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
                                     for d in range(3):
                                         vf_mid_h[p, d] += vs_mid[p, d]
                             elif sample:
-                                for p in range(kh):
-                                    for d in range(3):
-                                        vs_col[p, d] = 0.0
-                                for p in range(ph):
-                                    for d in range(3):
-                                        vs_mid[p, d] = 0.0
-                                induced_velocity(col_h, slow, core2, vs_col)
-                                induced_velocity(mids_h, slow, core2, vs_mid)
+                                _velocity_of(col_h, mids_h, slow, core2, vs_col, vs_mid)
                                 for m in range(2):
                                     slow_t[m] = slow_t[m + 1]
                                     for p in range(kh):
