@@ -235,8 +235,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run simulate over the Cartesian product of frequencies (or reduced frequencies) "
         "and load resistances, in parallel over the cores, with a progress bar. Writes one CSV row "
         "per run (case + steady-cycle summary, units in the column names; a failed run has its "
-        "error in the 'error' column) and a JSON sidecar. Prints how many runs failed; the exit "
-        "status is 1 when every run failed.",
+        "error in the 'error' column) and a JSON sidecar. Every finished run is journalled at once "
+        "(FILE.csv.partial.jsonl), so Ctrl-C (exit 130) loses only the runs in flight and --resume "
+        "does the rest. Prints how many runs failed; the exit status is 1 when every run failed.",
     )
     wf = w.add_mutually_exclusive_group(required=True)
     wf.add_argument(
@@ -283,6 +284,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     w.add_argument(
         "--out", type=Path, required=True, metavar="FILE.csv", help=_out_help("output CSV (+ FILE.json)")
+    )
+    w.add_argument(
+        "--resume",
+        action="store_true",
+        help="take the runs an interrupted sweep with the same --out finished (FILE.csv.partial.jsonl, "
+        "where every run is journalled as it ends) and run only the rest",
     )
     _tail_options(w)
 
@@ -566,6 +573,11 @@ def _first_line(text: str) -> str:
     return lines[0] if lines else ""
 
 
+def _journal_path(out: Path) -> Path:
+    """Where a sweep journals its finished runs until the CSV is written (``<out>.partial.jsonl``)."""
+    return out.with_name(out.name + ".partial.jsonl")
+
+
 def _run_sweep(args: argparse.Namespace, cfg: TailConfig) -> int:
     from piezotail_env.sweep import run_sweep, write_rows
 
@@ -582,8 +594,15 @@ def _run_sweep(args: argparse.Namespace, cfg: TailConfig) -> int:
         for f in args.frequencies_hz
         for r in args.resistances
     ]
-    rows = run_sweep(cases, base=cfg, workers=args.workers)
+    journal = _journal_path(args.out)
+    try:
+        rows = run_sweep(cases, base=cfg, workers=args.workers, journal=journal, resume=args.resume)
+    except KeyboardInterrupt:
+        print(f"piezotail: interrupted; the finished runs are in {journal}: run the same command with "
+              "--resume to do the rest", file=sys.stderr)  # fmt: skip
+        return 130
     path = write_rows(rows, args.out, {"config": cfg.to_dict()})
+    journal.unlink(missing_ok=True)
     print(f"wrote {path} and {path.with_suffix('.json')}", file=sys.stderr)
     failed = [r for r in rows if "error" in r]
     if failed:

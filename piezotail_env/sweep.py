@@ -24,7 +24,7 @@ import numpy as np
 
 from piezotail_env.config import TailConfig
 
-__all__ = ["Case", "check_case", "run_case", "run_sweep", "write_rows", "default_workers"]
+__all__ = ["Case", "check_case", "read_journal", "run_case", "run_sweep", "write_rows", "default_workers"]
 
 #: Arguments of a case forwarded to :func:`simulate` (the rest build the config).
 _SIM_KEYS = ("frequency_hz", "pitch_amplitude_deg", "load_resistance_ohm", "cycles", "fluid", "dt",
@@ -94,6 +94,72 @@ def _worker_init() -> None:  # pragma: no cover - runs in the workers
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
+def _key(case: Case) -> str:
+    return json.dumps(case, sort_keys=True, default=_jsonable)
+
+
+def _jsonable(x):
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, np.bool_):
+        return bool(x)
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+
+
+def read_journal(path: str | Path, base: TailConfig) -> dict[str, dict]:
+    """The finished rows of a sweep journal (:func:`run_sweep`'s ``journal``), by case; refuses a
+    journal written for another base configuration. A torn last line (a crash mid-write) is skipped."""
+    path = Path(path)
+    done: dict[str, dict] = {}
+    if not path.exists():
+        return done
+    with path.open() as fh:
+        for n, line in enumerate(fh):
+            try:
+                rec = json.loads(line)
+            except json.JSONDecodeError:
+                continue  # the line a crash cut short
+            if n == 0 and "base_config" in rec:
+                if rec["base_config"] != json.loads(json.dumps(base.to_dict(), default=_jsonable)):
+                    raise ValueError(f"the journal {str(path)!r} was written for another tail configuration")
+                continue
+            if "case" in rec:
+                done[_key(rec["case"])] = rec
+    return done
+
+
+def _open_journal(path: Path, base: TailConfig, resume: bool, cases: list[Case], rows: list) -> Any:
+    """Fill ``rows`` from the journal when resuming; the journal opened for appending (a new one
+    starts with the base configuration)."""
+    done = read_journal(path, base) if resume else {}
+    for i, c in enumerate(cases):
+        rows[i] = done.get(_key(c))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fresh = not (resume and path.exists())
+    fh = path.open("w" if fresh else "a")
+    if fresh:
+        fh.write(json.dumps({"base_config": base.to_dict()}, default=_jsonable) + "\n")
+    return fh
+
+
+def _execute(todo: list[int], cases: list[Case], base: TailConfig, histories, workers: int, store) -> None:
+    """Run the cases ``todo`` (serially or on a forkserver pool), handing each result to ``store``."""
+    if workers == 1 or len(todo) <= 1:
+        for i in todo:
+            store(i, lambda c=cases[i]: run_case(c, base, histories))
+        return
+    ctx = get_context("forkserver")
+    ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
+    try:
+        futs = {ex.submit(run_case, cases[i], base, tuple(histories)): i for i in todo}
+        for fut in as_completed(futs):
+            store(futs[fut], fut.result)
+    finally:  # on an interrupt: drop the queued runs, do not wait for the ones in flight
+        ex.shutdown(wait=False, cancel_futures=True)
+
+
 def run_sweep(
     cases: Iterable[Case],
     base: TailConfig | None = None,
@@ -101,42 +167,50 @@ def run_sweep(
     progress: bool = True,
     histories: Sequence[str] = (),
     desc: str = "sweep",
+    journal: str | Path | None = None,
+    resume: bool = False,
 ) -> list[dict]:
     """Run every case (in parallel when ``workers > 1``); rows come back in the cases' order.
 
     A case that fails (bad argument, solver failure) gives a row with ``"error"`` instead of a
-    summary; the sweep goes on.
+    summary; the sweep goes on. With ``journal`` (a path) every row is appended to it as a JSON
+    line (flushed and fsynced) the moment it finishes, so an interrupt or a crash loses only the runs
+    in flight; with ``resume`` the rows already in the journal are taken from it instead of run
+    again (:func:`read_journal`).
     """
     cases = list(cases)
     for c in cases:  # before any work: a bad key must not cost a sweep
         check_case(c)
+    base = base or TailConfig()
     workers = default_workers() if workers is None else max(1, int(workers))
+    rows: list[dict | None] = [None] * len(cases)
+    fh = None if journal is None else _open_journal(Path(journal), base, resume, cases, rows)
+    todo = [i for i, r in enumerate(rows) if r is None]
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=len(cases), desc=desc, unit="run")
-    rows: list[dict | None] = [None] * len(cases)
+        bar = tqdm(total=len(cases), initial=len(cases) - len(todo), desc=desc, unit="run")
 
     def _store(i: int, fn) -> None:
         try:
             rows[i] = fn()
         except Exception as exc:  # noqa: BLE001 - one failed case must not lose the sweep
             rows[i] = {"case": cases[i], "error": f"{type(exc).__name__}: {exc}"}
+        if fh is not None:
+            fh.write(json.dumps(rows[i], default=_jsonable) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
         if bar is not None:
             bar.update(1)
 
-    if workers == 1 or len(cases) <= 1:
-        for i, c in enumerate(cases):
-            _store(i, lambda c=c: run_case(c, base, histories))
-    else:
-        ctx = get_context("forkserver")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init) as ex:
-            futs = {ex.submit(run_case, c, base, tuple(histories)): i for i, c in enumerate(cases)}
-            for fut in as_completed(futs):
-                _store(futs[fut], fut.result)
-    if bar is not None:
-        bar.close()
+    try:
+        _execute(todo, cases, base, histories, workers, _store)
+    finally:
+        if bar is not None:
+            bar.close()
+        if fh is not None:
+            fh.close()
     return rows  # type: ignore[return-value]
 
 

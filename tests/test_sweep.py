@@ -93,3 +93,58 @@ def test_cli_sweep_takes_fidelity(tmp_path):
     with out.open() as fh:
         rows = list(csv.DictReader(fh))
     assert rows[0]["fidelity"] == "fast" and float(rows[0]["mean_newton_iterations"]) == 1.0
+
+
+def test_the_journal_keeps_finished_runs_and_resume_skips_them(tmp_path, monkeypatch):
+    import piezotail_env.sweep as sw
+
+    journal = tmp_path / "s.csv.partial.jsonl"
+    ok = CASES[:2]
+    first = run_sweep(ok[:1], workers=1, progress=False, journal=journal)
+    calls = []
+    real = sw.run_case
+    monkeypatch.setattr(sw, "run_case", lambda c, *a: calls.append(c) or real(c, *a))
+    rows = run_sweep(ok, workers=1, progress=False, journal=journal, resume=True)
+    assert calls == [ok[1]]  # the journalled run is not run again
+    assert rows[0]["summary"] == pytest.approx(first[0]["summary"], nan_ok=True)
+    assert len(journal.read_text().splitlines()) == 1 + 2  # the base configuration + 2 rows
+    from piezotail_env.config import TailConfig
+
+    with pytest.raises(ValueError, match="another tail configuration"):
+        run_sweep(ok, base=TailConfig(piezo=False), workers=1, progress=False, journal=journal, resume=True)
+
+
+def test_ctrl_c_mid_sweep_keeps_the_finished_rows_and_resume_completes(tmp_path):
+    """SIGINT during `piezotail sweep`: exit 130, the finished runs journalled; `--resume` runs the
+    rest and the CSV equals an uninterrupted sweep's."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "s.csv"
+    freqs = ",".join(str(f) for f in (2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5))
+    argv = [sys.executable, "-m", "piezotail_env", "sweep", "--frequencies", freqs, "--cycles", "40",
+            "--fluid", "none", "--workers", "1", "--out", str(out)]  # fmt: skip
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    journal = tmp_path / "s.csv.partial.jsonl"
+    deadline = time.time() + 120
+    while time.time() < deadline and (not journal.exists() or len(journal.read_text().splitlines()) < 3):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    if proc.returncode == 0:  # the sweep finished before the signal landed
+        pytest.skip("the sweep ended before the interrupt")
+    assert proc.returncode == 130 and "Traceback" not in err and "--resume" in err, err
+    done = len(journal.read_text().splitlines()) - 1
+    assert 2 <= done < 8 and not out.exists()
+    res = subprocess.run([*argv, "--resume"], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert not journal.exists()
+    full = tmp_path / "full.csv"
+    subprocess.run([*argv[:-1], str(full)], check=True, capture_output=True, timeout=300)
+    with out.open() as a, full.open() as b:
+        ra, rb = list(csv.DictReader(a)), list(csv.DictReader(b))
+    assert [r["frequency_hz"] for r in ra] == [r["frequency_hz"] for r in rb]
+    for x, y in zip(ra, rb, strict=True):
+        assert float(x["harvested_power_w"]) == pytest.approx(float(y["harvested_power_w"]), rel=1e-12)
