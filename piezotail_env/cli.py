@@ -309,6 +309,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rp.add_argument("--quick", action="store_true", help="a reduced grid with fewer cycles (minutes)")
     rp.add_argument(
+        "--resume",
+        action="store_true",
+        help="take the runs an interrupted reproduce into the same --out finished (journalled there as "
+        "*.partial.jsonl as they end) and run only the rest",
+    )
+    rp.add_argument(
         "--workers",
         type=int,
         default=None,
@@ -618,7 +624,12 @@ def _run_sweep(args: argparse.Namespace, cfg: TailConfig) -> int:
 def _run_reproduce(args: argparse.Namespace, cfg: TailConfig) -> int:
     from piezotail_env.reproduce import reproduce
 
-    meta = reproduce(args.out, quick=args.quick, workers=args.workers)
+    try:
+        meta = reproduce(args.out, quick=args.quick, workers=args.workers, resume=args.resume)
+    except KeyboardInterrupt:
+        print(f"piezotail: interrupted; the finished runs are journalled in {args.out}: run the same "
+              "command with --resume to do the rest", file=sys.stderr)  # fmt: skip
+        return 130
     print(f"wrote {len(meta['figures'])} figures to {args.out} in {meta['wall_s']:.0f} s "
           f"({meta['runs']} runs, {meta['failed']} failed)")  # fmt: skip
     if meta["runs"] and meta["failed"] == meta["runs"]:

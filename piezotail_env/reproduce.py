@@ -55,14 +55,18 @@ FIG4_REDUCED_FREQUENCIES = (2.17, 3.8)
 FIG4_RESISTANCE_OHM = 2e4
 
 
-def _wake_figure(cfg: TailConfig, out: Path, cycles: int, workers, progress: bool, plt, save) -> None:
+def _wake_figure(
+    cfg: TailConfig, out: Path, cycles: int, workers, progress: bool, plt, save, resume: bool = False
+) -> None:
     """Fig. 4: the wake's ring circulation over the sheet (downstream distance x span), bare vs
     unimorph at k = 2.17 and 3.8, R = 20 kOhm, after ``cycles`` periods (reference fidelity);
     PNG of four surface plots and a long-format CSV."""
     cases = [{"piezo": piezo, "frequency_hz": cfg.frequency_hz(k), "pitch_amplitude_deg": 8.0,
               "load_resistance_ohm": FIG4_RESISTANCE_OHM, "cycles": cycles, "fluid": "uvlm"}
              for k in FIG4_REDUCED_FREQUENCIES for piezo in (False, True)]  # fmt: skip
-    rows = run_sweep(cases, workers=workers, progress=progress, histories=("time_s",), desc="fig. 4 wakes")
+    journal = out / "fig04.partial.jsonl"
+    rows = run_sweep(cases, workers=workers, progress=progress, histories=("time_s",), desc="fig. 4 wakes",
+                     journal=journal, resume=resume)  # fmt: skip
     fig = plt.figure(figsize=(11, 8))
     table = []
     for i, (case, row) in enumerate(zip(cases, rows, strict=True)):
@@ -85,6 +89,7 @@ def _wake_figure(cfg: TailConfig, out: Path, cycles: int, workers, progress: boo
     _write_csv(out / "fig04_wake_circulation.csv",
                ["tail", "reduced_frequency", "ring_row_newest_first", "span_index", "x_m", "y_m",
                 "circulation_m2_s"], table)  # fmt: skip
+    journal.unlink(missing_ok=True)
 
 
 def _write_csv(path: Path, header: list[str], rows: list[list]) -> None:
@@ -95,8 +100,11 @@ def _write_csv(path: Path, header: list[str], rows: list[list]) -> None:
 
 
 def reproduce(out: str | Path, quick: bool = False, workers: int | None = None, progress: bool = True,  # noqa: C901 - one block per figure, in the paper's order, read top to bottom
-              fluid: str = "uvlm") -> dict:  # fmt: skip
-    """Run the sweep and write every figure; returns the metadata written to reproduce.json."""
+              fluid: str = "uvlm", resume: bool = False) -> dict:  # fmt: skip
+    """Run the sweep and write every figure; returns the metadata written to reproduce.json.
+
+    Every finished run is journalled under ``out`` (``sweep.partial.jsonl``, ``fig04.partial.jsonl``)
+    as it ends; with ``resume`` the runs of an interrupted call are taken from there."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -116,12 +124,13 @@ def reproduce(out: str | Path, quick: bool = False, workers: int | None = None, 
                  for c in cases]  # fmt: skip
     rows = run_sweep(sim_cases, workers=workers, progress=progress,
                      histories=hist_keys if fluid != "none" else hist_keys[:2] + ("voltage_v",),
-                     desc="reproduce")  # fmt: skip
+                     desc="reproduce", journal=out / "sweep.partial.jsonl", resume=resume)  # fmt: skip
     wall = time.perf_counter() - t0
     for c, r in zip(cases, rows, strict=True):
         r["case"]["reduced_frequency_nominal"] = c["reduced_frequency_nominal"]
         r["case"]["is_r_opt"] = c["is_r_opt"]
     write_rows(rows, out / "sweep.csv", {"config": cfg.to_dict(), "wall_s": wall})
+    (out / "sweep.partial.jsonl").unlink(missing_ok=True)
     ok = [r for r in rows if "summary" in r]
 
     def select(piezo: bool, r=None, ropt=False):
@@ -299,7 +308,7 @@ def reproduce(out: str | Path, quick: bool = False, workers: int | None = None, 
 
     # ---- fig. 4: wake circulation of the bare and the unimorph tail at k = 2.17 and 3.8 (R = 2e4)
     if fluid != "none":
-        _wake_figure(cfg, out, 4 if quick else 8, workers, progress, plt, save)
+        _wake_figure(cfg, out, 4 if quick else 8, workers, progress, plt, save, resume)
 
     # ---- Table 2: harvested power at 2 Hz and 6.7 Hz
     t2 = []

@@ -148,3 +148,35 @@ def test_ctrl_c_mid_sweep_keeps_the_finished_rows_and_resume_completes(tmp_path)
     assert [r["frequency_hz"] for r in ra] == [r["frequency_hz"] for r in rb]
     for x, y in zip(ra, rb, strict=True):
         assert float(x["harvested_power_w"]) == pytest.approx(float(y["harvested_power_w"]), rel=1e-12)
+
+
+def test_reproduce_keeps_the_finished_runs_of_an_interrupt_and_resumes(tmp_path, monkeypatch):
+    import warnings
+
+    import piezotail_env.sweep as sw
+    from piezotail_env.reproduce import reproduce
+
+    warnings.filterwarnings("ignore", message="No artists with labels")
+    full = reproduce(tmp_path / "full", quick=True, workers=1, progress=False, fluid="none")
+    real, calls = sw.run_case, []
+
+    def interrupted(case, *args):
+        if len(calls) == 5:
+            raise KeyboardInterrupt
+        calls.append(case)
+        return real(case, *args)
+
+    monkeypatch.setattr(sw, "run_case", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        reproduce(tmp_path / "cut", quick=True, workers=1, progress=False, fluid="none")
+    journal = tmp_path / "cut" / "sweep.partial.jsonl"
+    assert len(journal.read_text().splitlines()) == 1 + 5
+    calls.clear()
+    monkeypatch.setattr(sw, "run_case", lambda case, *args: calls.append(case) or real(case, *args))
+    meta = reproduce(tmp_path / "cut", quick=True, workers=1, progress=False, fluid="none", resume=True)
+    assert len(calls) == full["runs"] - 5 and meta["failed"] == 0 and not journal.exists()
+    with (tmp_path / "full" / "sweep.csv").open() as a, (tmp_path / "cut" / "sweep.csv").open() as b:
+        ra, rb = list(csv.DictReader(a)), list(csv.DictReader(b))
+    assert [float(r["harvested_power_w"]) for r in ra] == pytest.approx(
+        [float(r["harvested_power_w"]) for r in rb]
+    )
