@@ -95,6 +95,11 @@ class AccurateSolver:
                 raise ValueError(f"the accurate fidelity does not take uvlm option {key!r}")
         self.config = config
         self.beam = build_beam(config)
+        #: the R-independent matrices of the kernel's generalized-alpha balance
+        self._c_mech = np.ascontiguousarray(self.beam.damping)
+        self._mass_inv = (
+            np.ascontiguousarray(np.linalg.inv(self.beam.mass)) if self.beam.n_dof else np.zeros((0, 0))
+        )
         self._opts = opts
         self.far_wake_coarsening = float(far_wake_coarsening)
         self.tolerance = float(tolerance)
@@ -215,8 +220,6 @@ class AccurateSolver:
         self._load_resistance = float(load_resistance_ohm)
         b = self.beam
         self._c_tot = np.ascontiguousarray(b.damping + self.integrator.electric_damping)
-        self._c_mech = np.ascontiguousarray(b.damping)
-        self._mass_inv = np.ascontiguousarray(np.linalg.inv(b.mass)) if b.n_dof else np.zeros((0, 0))
 
     def reset(self, theta_ddot0: float = 0.0) -> Trajectory:
         """Tail at rest and undeformed, fluid at rest (no wake), V = 0, at t = 0."""

@@ -74,6 +74,13 @@ class FastCoupledSolver:
         self.state: BeamState | None = None
         self.step_index = 0
         self.set_load_resistance(load_resistance_ohm)
+        b = self.beam  # the R-independent matrices of the kernel's generalized-alpha balance
+        self._c_mech = np.ascontiguousarray(b.damping)
+        self._mass = np.ascontiguousarray(b.mass)
+        self._mass_inv = np.ascontiguousarray(np.linalg.inv(b.mass)) if b.n_dof else np.zeros((0, 0))
+        self._k_bend = np.ascontiguousarray(b.stiffness_bending)
+        self._c_a_c = np.ascontiguousarray(self.c_a)
+        self._k_a_c = np.ascontiguousarray(self.k_a)
 
     @property
     def n_dof(self) -> int:
@@ -106,12 +113,6 @@ class FastCoupledSolver:
             z = np.zeros((0, 0))
             self._c_tot = self._k_tot0 = self._s0 = z
             self._pz_theta = self._pz_thetad = np.zeros(0)
-        self._c_mech = np.ascontiguousarray(beam.damping)
-        self._mass = np.ascontiguousarray(beam.mass)
-        self._mass_inv = np.ascontiguousarray(np.linalg.inv(beam.mass)) if n else np.zeros((0, 0))
-        self._k_bend = np.ascontiguousarray(beam.stiffness_bending)
-        self._c_a_c = np.ascontiguousarray(self.c_a)
-        self._k_a_c = np.ascontiguousarray(self.k_a)
 
     # ------------------------------------------------------------------ state
     def reset(self, theta_ddot0: float = 0.0) -> Trajectory:
