@@ -2,16 +2,18 @@
 
 ``python benchmarks/bench_accurate.py accuracy --out acc.csv [--grid a|b|all] [--workers 2]``
     runs the reference (prescribed wake, its default dt; 8 cycles, 2 ramp, last 2 averaged) and the
-    accurate fidelity at the reference's dt and at the environment's step (48 per cycle, or
-    ``--env-steps``) over
+    accurate fidelity at the reference's dt and at the environment's step
+    (:func:`piezotail_env.steps_per_cycle`: 48 per cycle up to k = 7, in proportion to k above it;
+    ``--env-steps`` sets the 48, ``--knee`` the 7) over
     (a) the agreement matrix (bare and unimorph, k in {2, 4, 6, 8, 11}, R in {1e3, 2e4, 1e6} Ohm,
     8 deg) and (b) the environment's action range (theta0 in {2, 5, 8, 12} deg x f in {3, 6, 9, 13}
     Hz at R_opt(f), plus 12 deg at R in {1e2, 1e6, 1e8} Ohm at 6 and 13 Hz); writes the errors
     (percent) per case and prints the worst case per quantity.
 ``python benchmarks/bench_accurate.py speed [--k K]``
     coupled solver steps per second per core at k (default 4 and 11) for the accurate fidelity,
-    the medium fidelity and the linear model, in the same run, wake buffer full; and env steps per
-    second per core on the default env with ``fidelity="accurate"``, both tasks, one cycle per step.
+    the medium fidelity, the reference and the linear model, in the same run, wake buffer full;
+    and env steps per second per core on the accurate and the linear fidelity, both tasks, one
+    cycle per step.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import numpy as np
 
 import piezotail_env as pt
 from piezotail_env.kinematics import HarmonicPitch
+from piezotail_env.simulate import ENV_STEP_KNEE_REDUCED_FREQUENCY, ENV_STEPS_PER_CYCLE
 from piezotail_env.solvers import make_solver
 from piezotail_env.sweep import run_sweep
 from piezotail_env.tasks import TASKS
@@ -32,7 +35,6 @@ from piezotail_env.tasks import TASKS
 QUANTITIES = ("harvested_power_w", "voltage_amplitude_v", "tip_amplitude_ratio", "thrust_n", "input_power_w")
 TOLERANCE = {"harvested_power_w": 5.0, "voltage_amplitude_v": 5.0, "tip_amplitude_ratio": 5.0,
              "thrust_n": 10.0, "input_power_w": 10.0}  # fmt: skip
-ENV_STEPS_PER_CYCLE = 48
 
 
 def grid(which: str) -> list[dict]:
@@ -58,7 +60,13 @@ def grid(which: str) -> list[dict]:
     return cases
 
 
-def accuracy(which: str, out: str, workers: int, env_steps: int = ENV_STEPS_PER_CYCLE) -> None:
+def accuracy(
+    which: str,
+    out: str,
+    workers: int,
+    env_steps: int = ENV_STEPS_PER_CYCLE,
+    knee: float = ENV_STEP_KNEE_REDUCED_FREQUENCY,
+) -> None:
     base = grid(which)
     runs = []
     for c in base:
@@ -66,7 +74,8 @@ def accuracy(which: str, out: str, workers: int, env_steps: int = ENV_STEPS_PER_
         common.update(cycles=8, average_cycles=2, ramp_cycles=2.0, fluid="uvlm")
         runs.append({**common, "fidelity": "reference"})
         runs.append({**common, "fidelity": "accurate"})
-        runs.append({**common, "fidelity": "accurate", "dt": 1.0 / (c["frequency_hz"] * env_steps)})
+        n = pt.steps_per_cycle(pt.TailConfig(piezo=c["piezo"]), c["frequency_hz"], env_steps, knee)
+        runs.append({**common, "fidelity": "accurate", "dt": 1.0 / (c["frequency_hz"] * n)})
     t0 = time.perf_counter()
     rows = run_sweep(runs, workers=workers, desc="accurate vs reference")
     wall = time.perf_counter() - t0
@@ -120,10 +129,10 @@ def _steps_per_s(fidelity: str, k: float, n_steps: int) -> tuple[float, float]:
     return n_steps / (time.perf_counter() - t0), float(np.mean(tr.newton_iterations))
 
 
-def _env_steps_per_s(task: str, n_steps: int, seed: int = 0) -> float:
+def _env_steps_per_s(task: str, n_steps: int, seed: int = 0, fidelity: str = "accurate") -> float:
     import gymnasium as gym
 
-    env = gym.make("PiezoTail-v0", task=task, fidelity="accurate")
+    env = gym.make("PiezoTail-v0", task=task, fidelity=fidelity)
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
     for _ in range(3):
@@ -138,11 +147,13 @@ def _env_steps_per_s(task: str, n_steps: int, seed: int = 0) -> float:
 
 def speed(ks: list[float], env_steps: int) -> None:
     for k in ks:
-        for fid, n in (("accurate", 400), ("medium", 150), ("fast", 5000)):
+        for fid, n in (("accurate", 400), ("medium", 150), ("reference", 40), ("fast", 5000)):
             rate, iters = _steps_per_s(fid, k, n)
             print(f"k = {k:g}: {fid:9s} {rate:10.0f} coupled steps/s ({iters:.2f} load evaluations per step)")
-    for task in TASKS:
-        print(f"env, fidelity='accurate', task={task}: {_env_steps_per_s(task, env_steps):.1f} env steps/s")
+    for fid in ("accurate", "fast"):
+        for task in TASKS:
+            rate = _env_steps_per_s(task, env_steps * (10 if fid == "fast" else 1), fidelity=fid)
+            print(f"env, fidelity={fid!r}, task={task}: {rate:.1f} env steps/s")
 
 
 def main() -> None:
@@ -156,7 +167,14 @@ def main() -> None:
         "--env-steps",
         type=int,
         default=ENV_STEPS_PER_CYCLE,
-        help="steps per cycle of the environment's step (default %(default)s)",
+        help="fewest steps per cycle of the environment's step (default %(default)s)",
+    )
+    a.add_argument(
+        "--knee",
+        type=float,
+        default=ENV_STEP_KNEE_REDUCED_FREQUENCY,
+        help="reduced frequency above which the environment's steps per cycle grow with k "
+        "(default %(default)s)",
     )
     s = sub.add_parser("speed", help="steps per second: coupled solvers and the env")
     s.add_argument(
@@ -165,7 +183,7 @@ def main() -> None:
     s.add_argument("--env-steps", type=int, default=30, help="timed env steps per task (default 30)")
     args = ap.parse_args()
     if args.cmd == "accuracy":
-        accuracy(args.grid, args.out, args.workers, args.env_steps)
+        accuracy(args.grid, args.out, args.workers, args.env_steps, args.knee)
     else:
         speed(args.k or [4.0, 11.0], args.env_steps)
 

@@ -9,7 +9,7 @@
 
 from piezotail_env._version import __version__
 from piezotail_env.config import DEFAULT_RHO_INFINITY, PAPER_EI_N_M2, TailConfig
-from piezotail_env.simulate import SimulationResult, default_time_step, simulate
+from piezotail_env.simulate import SimulationResult, default_time_step, simulate, steps_per_cycle
 
 __all__ = [
     "DEFAULT_RHO_INFINITY",
@@ -18,6 +18,7 @@ __all__ = [
     "TailConfig",
     "__version__",
     "default_time_step",
+    "steps_per_cycle",
     "simulate",
 ]
 

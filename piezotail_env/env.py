@@ -13,6 +13,7 @@ from gymnasium import spaces
 from piezotail_env.config import TailConfig
 from piezotail_env.diagnostics import window_statistics
 from piezotail_env.kinematics import PitchController
+from piezotail_env.simulate import ENV_STEP_KNEE_REDUCED_FREQUENCY, ENV_STEPS_PER_CYCLE, steps_per_cycle
 from piezotail_env.solvers.base import Solver, SolverError, Trajectory
 from piezotail_env.solvers.registry import FIDELITIES, fidelity_info, make_solver
 from piezotail_env.tasks import TASKS, RewardScales, Task, make_task
@@ -115,7 +116,9 @@ class PiezoTailEnv(gym.Env):
     come from ``piezotail_env.solvers.FIDELITIES``), ``config`` (a TailConfig or a dict of
     TailConfig fields), ``cycles_per_step`` (1.0), ``transition_cycles`` (0.5), ``spin_up_cycles``
     (2.0), ``steps_per_cycle`` (48: solver steps per flapping cycle on a fidelity with a variable
-    time step, e.g. "accurate"; on the others, per cycle at the highest frequency, a fixed step), the
+    time step, e.g. "accurate", up to the reduced frequency ``step_knee_reduced_frequency`` (7.0),
+    growing in proportion to k above it, :func:`piezotail_env.steps_per_cycle`; on the other
+    fidelities, per cycle at the highest frequency, a fixed step), the
     action ranges above, ``thrust_weight`` (1.0), ``harvest_weight`` (1.0), ``effort_weight`` (0.2),
     ``tracking_weight`` (4.0), ``thrust_demand_range`` ((0.1, 0.8), thrust coefficients),
     ``demand_segment_steps`` ((6, 16)), ``flow_speed_range`` (None = the config's U_inf),
@@ -147,7 +150,8 @@ class PiezoTailEnv(gym.Env):
         cycles_per_step: float = 1.0,
         transition_cycles: float = 0.5,
         spin_up_cycles: float = 2.0,
-        steps_per_cycle: int = 48,
+        steps_per_cycle: int = ENV_STEPS_PER_CYCLE,
+        step_knee_reduced_frequency: float = ENV_STEP_KNEE_REDUCED_FREQUENCY,
         amplitude_range_deg: tuple[float, float] = (2.0, 12.0),
         frequency_range_hz: tuple[float, float] = (2.0, 13.0),
         resistance_range_ohm: tuple[float, float] = (1e2, 1e8),
@@ -176,6 +180,7 @@ class PiezoTailEnv(gym.Env):
         transition_cycles = check_real("transition_cycles", transition_cycles, 0.0, 5.0)
         spin_up_cycles = check_real("spin_up_cycles", spin_up_cycles, 0.0, 50.0)
         steps_per_cycle = check_count("steps_per_cycle", steps_per_cycle, 8, 1000)
+        step_knee = check_real("step_knee_reduced_frequency", step_knee_reduced_frequency, 0.1, 1e3)
         if isinstance(task, Task):
             self.task = task
         else:
@@ -190,6 +195,7 @@ class PiezoTailEnv(gym.Env):
         self.transition_cycles = float(transition_cycles)
         self.spin_up_cycles = float(spin_up_cycles)
         self.steps_per_cycle = steps_per_cycle
+        self.step_knee_reduced_frequency = step_knee
         self.amplitude_range_deg = check_range("amplitude_range_deg", amplitude_range_deg, 0.1, 30.0)
         self.frequency_range_hz = check_range("frequency_range_hz", frequency_range_hz, 0.1, 25.0)
         self.resistance_range_ohm = check_range("resistance_range_ohm", resistance_range_ohm, 1e-3, 1e15)
@@ -291,8 +297,14 @@ class PiezoTailEnv(gym.Env):
         """The cycle statistics of the last successful step (None after a reset)."""
         return self._last_stats
 
+    def cycle_steps(self, config: TailConfig, frequency_hz: float) -> int:
+        """Solver steps per cycle at frequency_hz on a variable-step fidelity
+        (:func:`piezotail_env.steps_per_cycle` with this env's minimum and knee)."""
+        return steps_per_cycle(config, frequency_hz, self.steps_per_cycle, self.step_knee_reduced_frequency)
+
     def _make_solver(self, config: TailConfig) -> Solver:
-        dt = 1.0 / (self.frequency_range_hz[1] * self.steps_per_cycle)
+        f_max = self.frequency_range_hz[1]
+        dt = 1.0 / (f_max * (self.cycle_steps(config, f_max) if self._variable_dt else self.steps_per_cycle))
         key = (config, dt)
         if self._solver is None or self._solver_key != key:
             options = {"min_time_step": dt} if self._variable_dt else {}
@@ -395,8 +407,10 @@ class PiezoTailEnv(gym.Env):
         solver, ctrl = self._solver, self._ctrl
         dt = solver.dt
         t_end = ctrl.time_to_phase(self._t, float(ctrl.phase(self._t)) + 2.0 * math.pi * cycles)
-        if self._variable_dt:  # steps_per_cycle steps in every cycle, whatever its frequency
-            n = max(1, int(round(cycles * self.steps_per_cycle)))
+        if self._variable_dt:  # cycle_steps(f) steps in every cycle of frequency f
+            f_mean = cycles / (t_end - self._t)
+            # rounded down: the step never falls below the solver's min_time_step (set at f_max)
+            n = max(1, int(cycles * self.cycle_steps(self.config, f_mean) + 1e-9))
             dt = (t_end - self._t) / n
             solver.set_time_step(dt)  # type: ignore[attr-defined]
         else:

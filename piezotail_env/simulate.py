@@ -35,6 +35,7 @@ __all__ = [
     "SimulationResult",
     "default_time_step",
     "simulate",
+    "steps_per_cycle",
 ]
 
 #: Fewest time steps per pitch period of the default time step (docs/model.md, convergence study).
@@ -51,6 +52,27 @@ def default_time_step(config: TailConfig, frequency_hz: float) -> float:
     period = 1.0 / frequency_hz
     n = max(MIN_STEPS_PER_PERIOD, math.ceil(period / config.paper_time_step_s - 1e-9))
     return period / n
+
+
+#: The environment's fewest solver steps per flapping cycle on a variable-step fidelity, and the
+#: reduced frequency above which they grow in proportion to k (docs/accurate.md, "Time step").
+ENV_STEPS_PER_CYCLE = 48
+ENV_STEP_KNEE_REDUCED_FREQUENCY = 7.0
+
+
+def steps_per_cycle(
+    config: TailConfig,
+    frequency_hz: float,
+    minimum: int = ENV_STEPS_PER_CYCLE,
+    knee_reduced_frequency: float = ENV_STEP_KNEE_REDUCED_FREQUENCY,
+) -> int:
+    """Solver steps per flapping cycle of the environment's variable step: ``minimum`` up to the
+    reduced frequency k = omega c / (2 U_inf) = ``knee_reduced_frequency``, ceil(minimum k / knee)
+    above it (77 at 13 Hz on the paper's tail). The UVLM's input power converges at first order in
+    dt with an error that grows with k (docs/validation.md); at a fixed 48 steps per cycle the bare
+    tail's input power at k = 11 is 12.9 % below the reference's, with this rule 8.0 %."""
+    k = config.reduced_frequency(frequency_hz)
+    return max(int(minimum), math.ceil(minimum * k / knee_reduced_frequency - 1e-9))
 
 
 def _check_real(name: str, value: Any, lo: float, hi: float, lo_open: bool = True) -> float:

@@ -34,6 +34,7 @@ def test_rigid_plate_loads_equal_the_reference_to_round_off():
     cfg = pt.TailConfig(rigid=True)
     _, dt, (th, thd, thdd) = _pitch(cfg, 4.0, 8.0, 60)
     a = AccurateSolver(cfg, 2e4, dt, far_wake_coarsening=0.0)
+    a.far_wake_single_precision = False  # the port in the reference's own precision
     r = CoupledSolver(cfg, 2e4, dt, fluid="uvlm")
     a.reset(thdd[0])
     r.reset(thdd[0])
@@ -50,7 +51,7 @@ def test_kernel_reproduces_the_strongly_coupled_reference_when_it_rebuilds_the_l
     cfg = pt.TailConfig()
     _, dt, (th, thd, thdd) = _pitch(cfg, 4.0, 8.0, 40)
     a = AccurateSolver(cfg, 2e4, dt, far_wake_coarsening=0.0, tolerance=1e-10)
-    a.geometry_passes, a.refresh_far_wake = 3, True
+    a.geometry_passes, a.refresh_far_wake, a.far_wake_single_precision = 3, True, False
     r = CoupledSolver(cfg.replace(newton_tolerance=1e-10), 2e4, dt, fluid="uvlm")
     a.reset(thdd[0])
     r.reset(thdd[0])
@@ -185,12 +186,22 @@ def test_env_gives_every_cycle_the_same_number_of_steps_on_the_accurate_fidelity
 
     env = PiezoTailEnv(fidelity="accurate", config={"n_chordwise": 4, "n_spanwise": 4, "n_elements": 4},
                        steps_per_cycle=16, spin_up_cycles=1.0)  # fmt: skip
+    cfg = env.base_config
+    # 16 steps per cycle up to k = 7 (8.2 Hz), in proportion to k above it: 26 at 13 Hz (k = 11.1)
+    assert env.cycle_steps(cfg, 2.0) == 16 and env.cycle_steps(cfg, cfg.frequency_hz(7.0)) == 16
+    assert env.cycle_steps(cfg, 13.0) == math.ceil(16 * cfg.reduced_frequency(13.0) / 7.0) == 26
     env.reset(seed=0, options={"initial_action": np.array([0.0, -1.0, 0.0])})  # 2 Hz
     assert env.solver.dt == pytest.approx(1.0 / (2.0 * 16), rel=1e-9)
+    assert env.solver.min_time_step == pytest.approx(1.0 / (13.0 * 26), rel=1e-12)
     env.step(np.array([0.0, 1.0, 0.0], dtype=np.float32))  # 13 Hz, reached over half a cycle
-    assert 1.0 / (13.0 * 16) < env.solver.dt < 1.0 / (2.0 * 16)
+    assert 1.0 / (13.0 * 26) < env.solver.dt < 1.0 / (2.0 * 16)
     env.step(np.array([0.0, 1.0, 0.0], dtype=np.float32))
-    assert env.solver.dt == pytest.approx(1.0 / (13.0 * 16), rel=1e-6)
+    assert env.solver.dt == pytest.approx(1.0 / (13.0 * 26), rel=1e-6)
+    fixed = PiezoTailEnv(fidelity="accurate", config=cfg, steps_per_cycle=16,
+                         step_knee_reduced_frequency=100.0)  # fmt: skip
+    assert fixed.cycle_steps(cfg, 13.0) == 16
+    with pytest.raises(ValueError, match="step_knee_reduced_frequency"):
+        PiezoTailEnv(fidelity="accurate", step_knee_reduced_frequency=0.0)
 
 
 # Agreement with the reference (prescribed wake, its default dt; 8 cycles, the last 2 averaged):
@@ -211,18 +222,30 @@ def _action_range_grid():
     return cases
 
 
-def _check_against_reference(amp, f, r):
-    cfg = pt.TailConfig()
+def _check_against_reference(amp, f, r, piezo=True):
+    """The accurate fidelity at the reference's time step and at the environment's
+    (:func:`piezotail_env.steps_per_cycle`) against the reference, within the targets."""
+    cfg = pt.TailConfig(piezo=piezo)
     kw = dict(cycles=8, average_cycles=2, ramp_cycles=2.0, fluid="uvlm")
     ref = pt.simulate(cfg, f, amp, r, fidelity="reference", **kw).summary()
-    acc = pt.simulate(cfg, f, amp, r, fidelity="accurate", **kw).summary()
-    for name, tol in TARGETS.items():
-        assert acc[name] == pytest.approx(ref[name], rel=tol), name
+    for dt in (None, 1.0 / (f * pt.steps_per_cycle(cfg, f))):
+        acc = pt.simulate(cfg, f, amp, r, fidelity="accurate", dt=dt, **kw).summary()
+        for name, tol in TARGETS.items():
+            if piezo or name not in ("harvested_power_w", "voltage_amplitude_v"):
+                assert acc[name] == pytest.approx(ref[name], rel=tol), (name, dt)
 
 
 def test_worst_case_of_the_action_range_meets_the_targets_against_the_reference():
-    """12 deg, 9 Hz, R_opt: the largest errors of the grid (harvest +2.2 %, thrust +2.2 %)."""
+    """12 deg, 9 Hz, R_opt: the largest errors of the grid (harvest +2.2 % at the reference's
+    step, +4.4 % at the environment's)."""
     _check_against_reference(12.0, 9.0, pt.TailConfig().optimal_resistance_ohm(9.0))
+
+
+def test_bare_tail_input_power_at_the_highest_frequency_meets_the_target_at_the_env_step():
+    """Bare tail, k = 11, 8 deg: the worst input power of the agreement matrix (-5.7 % at the
+    reference's step; at the environment's 77 steps per cycle -8.0 %; a fixed 48 gave -12.9 %)."""
+    cfg = pt.TailConfig(piezo=False)
+    _check_against_reference(8.0, cfg.frequency_hz(11.0), 2e4, piezo=False)
 
 
 @pytest.mark.slow
@@ -265,6 +288,17 @@ def test_bound_induction_sampled_every_other_step_keeps_the_cycle_means(piezo, k
     every_step = _env_step_cycle_means(piezo, k, amp, slow_wake_every=1, bound_every=1)
     sampled = _env_step_cycle_means(piezo, k, amp, slow_wake_every=1, bound_every=2)
     np.testing.assert_allclose(sampled, every_step, rtol=5e-3)
+
+
+@pytest.mark.parametrize("piezo,k,amp", [(True, 6.0, 8.0), (False, 11.0, 8.0), (True, 11.0, 12.0)])
+def test_far_wake_in_single_precision_keeps_the_cycle_means(piezo, k, amp):
+    """The far wake's velocity at the body in float32 (its round-off ~1e-6 of that velocity at the
+    body's distance from it): the last cycle's means within 1e-6 relative of float64 (measured
+    <= 1.2e-7)."""
+    double = _env_step_cycle_means(piezo, k, amp, far_wake_single_precision=False)
+    single = _env_step_cycle_means(piezo, k, amp, far_wake_single_precision=True)
+    np.testing.assert_allclose(single, double, rtol=1e-6)
+    assert not np.array_equal(single, double)  # the option does switch the precision
 
 
 def test_lattice_rebuilds_work_with_the_two_rate_far_wake():

@@ -92,6 +92,35 @@ def test_lattice_velocity_vs_naive(core):
     np.testing.assert_allclose(out, ref, rtol=1e-9, atol=1e-12)
 
 
+def test_single_precision_velocity_of_a_far_wake_vs_naive():
+    """induced_velocity_single (float32) on the accurate fidelity's far wake: a 0.3 m sheet of
+    1 mm rows starting 0.1 chord (9 mm) behind points on a 9 cm plate. Error below 1e-5 of the
+    largest velocity (float32's 6e-8 of the coordinates over the 9 mm distance), far above
+    float64's, and exactly zero on a segment's line as in float64."""
+    rng = np.random.default_rng(5)
+    rows, cols = 300, 10
+    x = 0.099 + 1e-3 * np.arange(rows + 1)[:, None] * np.ones((1, cols + 1))
+    y = np.linspace(-0.045, 0.045, cols + 1)[None, :] * np.ones((rows + 1, 1))
+    z = 0.02 * np.sin(2 * np.pi * x / 0.04)
+    verts = np.stack([x, y, z], axis=-1)
+    noise = 1.0 + 0.1 * rng.standard_normal((rows, cols))
+    gamma = 1e-3 * np.sin(2 * np.pi * x[:-1, :-1] / 0.04 + 0.3) * noise
+    seg = np.zeros((7, K.lattice_segment_count(rows, cols)))
+    K.lattice_segments(verts, gamma, seg)
+    pts = np.stack([rng.uniform(0.0, 0.09, 60), rng.uniform(-0.045, 0.045, 60), rng.uniform(-0.01, 0.01, 60)],
+                   axis=-1)  # fmt: skip
+    core = 1e-3 * 0.09
+    ref = naive.lattice_velocity(pts, verts, gamma, core)
+    single = np.zeros((60, 3))
+    K.induced_velocity_single(pts, seg.astype(np.float32), core**2, single)
+    err = np.abs(single - ref).max() / np.abs(ref).max()
+    assert 1e-9 < err < 1e-5
+    on_line = np.zeros((1, 3))
+    K.induced_velocity_single(np.array([[0.0, 2.0, 0.0]]), np.array([[0, 0, 0, 0, 1, 0, 1.0]], np.float32).T,
+                              0.0, on_line)  # fmt: skip
+    assert np.all(on_line == 0.0)
+
+
 @pytest.mark.parametrize("core", [0.0, 0.03])
 def test_ring_induction_matrix_vs_naive_rings(core):
     """Column r of the induction matrix is ring r's own velocity (four legs, textbook order)."""

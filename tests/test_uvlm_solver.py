@@ -288,3 +288,19 @@ def test_reuse_wake_velocity_option():
     assert ra2.lateral_force_n - ra1.lateral_force_n == pytest.approx(
         rb2.lateral_force_n - ra1.lateral_force_n, rel=0.1
     )
+
+
+@pytest.mark.parametrize("rigid", [False, True])
+def test_moving_the_trailing_line_equals_building_the_stations_anew(rigid):
+    """A new time step moves only the last ring row's trailing leg (delta = shed_offset U dt):
+    with_trailing_offset gives build_stations' stations for the new offset, every array equal."""
+    from dataclasses import fields
+
+    from piezotail_env.fluid.uvlm.lattice import build_stations, with_trailing_offset
+
+    cfg = TailConfig(rigid=rigid)
+    moved = with_trailing_offset(build_stations(cfg, 4e-4), cfg, 1.3e-3)
+    fresh = build_stations(cfg, 1.3e-3)
+    for f in fields(fresh):
+        np.testing.assert_array_equal(getattr(moved, f.name), getattr(fresh, f.name), err_msg=f.name)
+    assert moved.x_vert[cfg.n_chordwise] == pytest.approx(cfg.chord_m + 1.3e-3)

@@ -19,7 +19,7 @@ import numpy as np
 
 from piezotail_env.config import TailConfig
 from piezotail_env.fluid.linear.operators import FastOperators, build_operators
-from piezotail_env.fluid.uvlm.lattice import build_stations, lattice_mirrors
+from piezotail_env.fluid.uvlm.lattice import Stations, build_stations, lattice_mirrors, with_trailing_offset
 from piezotail_env.fluid.uvlm.solver import UVLMSolver
 from piezotail_env.solvers.accurate_kernel import N_OUT, STATUS_CONVERGENCE, STATUS_OK, run_interval
 from piezotail_env.solvers.base import ConvergenceError, DivergenceError, Trajectory, check_physical
@@ -117,6 +117,10 @@ class AccurateSolver:
         #: at every step
         self.slow_wake_from_chords = 0.1
         self.slow_wake_every = 2
+        #: the far wake's velocity at the body (every segment but those touching the first wake
+        #: line) in single precision: three times the float64 throughput; moves the cycle means by
+        #: < 1e-4 relative (tested; docs/accurate.md)
+        self.far_wake_single_precision = True
         #: the bound lattice's induction at its legs (a function of the deflection in the body
         #: frame) sampled every this many steps, quadratic in time between (1 = every step; 2
         #: moves the cycle means by <= 0.12 %, 3 by <= 0.46 %, docs/accurate.md)
@@ -149,6 +153,7 @@ class AccurateSolver:
         self._load_resistance = 1.0
         self.dt = dt
         self._dt_prev = dt
+        self.stations: Stations | None = None
         self._configure(dt, load_resistance_ohm)
 
     def _jacobian_parts(self, ops: FastOperators) -> None:
@@ -172,8 +177,13 @@ class AccurateSolver:
         row count for its length."""
         cfg = self.config
         speed = cfg.freestream_speed_m_s
-        st = build_stations(cfg, self._shed_offset * speed * dt, self._tip_inset, True)
+        delta = self._shed_offset * speed * dt
+        if self.stations is None:
+            st = build_stations(cfg, delta, self._tip_inset, True)
+        else:  # a new step moves only the trailing line
+            st = with_trailing_offset(self.stations, cfg, delta)
         self.stations = st
+        self._dy = float(st.dy)
         self._offset = float(st.x_vert[st.nx] - st.x_col[st.nx - 1])
         self._stn = tuple(
             np.ascontiguousarray(a, dtype=np.float64)
@@ -272,7 +282,7 @@ class AccurateSolver:
             self.dt, self._dt_prev, self._max_rows,
             cfg.freestream_speed_m_s, cfg.fluid_density, self._core2, self.tolerance,
             self.max_iterations,
-            *self._stn[:6], float(self.stations.dy), *self._interp[:2], self._interp[2], self._interp[3],
+            *self._stn[:6], self._dy, *self._interp[:2], self._interp[2], self._interp[3],
             *self._col, *self._mid, self._ring_seg, self._ring_sign,
             np.ascontiguousarray(b.mass), self._c_tot, np.ascontiguousarray(b.stiffness_bending),
             np.ascontiguousarray(b.stiffness_geometric), np.ascontiguousarray(b.inertial_load),
@@ -282,6 +292,7 @@ class AccurateSolver:
             self.far_wake_coarsening, cfg.freestream_speed_m_s * self.dt, self._offset,
             self.geometry_passes, self.refresh_far_wake, self.extrapolation,
             self.slow_wake_from_chords * cfg.chord_m, self.slow_wake_every,
+            bool(self.far_wake_single_precision),
             self._slow_col, self._slow_mid, self._slow_t, self._slow_state, self._t_clock,
             self.bound_every, self.sample_influence_matrix,
             self._bound_hist, self._aic_hist, self._bound_t, self._bound_state,

@@ -36,6 +36,7 @@ from piezotail_env.fluid.uvlm.kernels import (
     JIT_OPTIONS,
     coarse_wake_segments,
     induced_velocity,
+    induced_velocity_single,
     influence_matrix,
     lattice_geometry,
     lattice_segments,
@@ -142,13 +143,29 @@ def _split_far(fseg, ng, ny, g_split, fast_buf, slow_buf):
 
 
 @njit(**JIT_OPTIONS)
-def _velocity_of(col, mids, seg, core2, v_col, v_mid):
-    """The velocity of the segments ``seg`` at the collocation points and the leg midpoints,
-    written into (not added to) ``v_col`` and ``v_mid``."""
+def _add_velocity(col, mids, seg, core2, single, seg_single, v_col, v_mid):
+    """Add the velocity of the segments ``seg`` at the collocation points and the leg midpoints to
+    ``v_col`` and ``v_mid``; with ``single`` in float32 (the segments rounded into the work buffer
+    ``seg_single``, :func:`~piezotail_env.fluid.uvlm.kernels.induced_velocity_single`)."""
+    if single:
+        n = seg.shape[1]
+        s32 = seg_single[: 7 * n].reshape((7, n))
+        for d in range(7):
+            for k in range(n):
+                s32[d, k] = seg[d, k]
+        induced_velocity_single(col, s32, core2, v_col)
+        induced_velocity_single(mids, s32, core2, v_mid)
+    else:
+        induced_velocity(col, seg, core2, v_col)
+        induced_velocity(mids, seg, core2, v_mid)
+
+
+@njit(**JIT_OPTIONS)
+def _velocity_of(col, mids, seg, core2, single, seg_single, v_col, v_mid):
+    """:func:`_add_velocity` written into (not added to) ``v_col`` and ``v_mid``."""
     v_col[:, :] = 0.0
     v_mid[:, :] = 0.0
-    induced_velocity(col, seg, core2, v_col)
-    induced_velocity(mids, seg, core2, v_mid)
+    _add_velocity(col, mids, seg, core2, single, seg_single, v_col, v_mid)
 
 
 @njit(inline="always", **JIT_OPTIONS)
@@ -308,6 +325,7 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
                                                 # wake re-evaluated on the last pass
     extrapolation,                              # predictor v* = v^n + e (v^n - v^{n-1}); 0 or 1
     slow_from_m, slow_every,                    # far wake beyond this distance sampled every n steps
+    far_single,                                 # far wake (beyond ring 1) in float32
     slow_col, slow_mid, slow_t, slow_state, t_clock,  # its samples (3, ., 3), times, [count, age], t
     bound_every, aic_sampled, bound_hist, aic_hist, bound_t, bound_state,  # the lattice's self-
                                                 # influence (body frame) sampled every n steps
@@ -359,6 +377,7 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
     far_buf = np.empty(7 * ((cap + 1) * ny + cap * (ny + 1)))
     fast_buf = np.empty(far_buf.shape[0])
     slow_buf = np.empty(far_buf.shape[0])
+    far32 = np.empty(far_buf.shape[0], dtype=np.float32)  # the far wake rounded to float32
     vs_col = np.empty((kh, 3))
     vs_mid = np.empty((ph, 3))
     zeros_g = np.zeros((nx, ny))
@@ -530,14 +549,13 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
                                     break
                         if g_split < ng:
                             fast, slow = _split_far(fseg, ng, ny, g_split, fast_buf, slow_buf)
-                            induced_velocity(col_h, fast, core2, vf_col_h)
-                            induced_velocity(mids_h, fast, core2, vf_mid_h)
+                            _add_velocity(col_h, mids_h, fast, core2, far_single, far32, vf_col_h, vf_mid_h)
                             t_now = t_clock[0] + dt
                             n_have = slow_state[0]
                             sample = n_have < 3 or slow_state[1] >= slow_every
                             if gpass > 0:  # the refresh pass: exact at the converged lattice; a
                                 # sample taken this step (pass 0) is replaced, the history kept
-                                _velocity_of(col_h, mids_h, slow, core2, vs_col, vs_mid)
+                                _velocity_of(col_h, mids_h, slow, core2, far_single, far32, vs_col, vs_mid)
                                 if slow_state[1] == 0 and slow_t[2] == t_now:
                                     slow_col[2] = vs_col
                                     slow_mid[2] = vs_mid
@@ -548,7 +566,7 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
                                     for d in range(3):
                                         vf_mid_h[p, d] += vs_mid[p, d]
                             elif sample:
-                                _velocity_of(col_h, mids_h, slow, core2, vs_col, vs_mid)
+                                _velocity_of(col_h, mids_h, slow, core2, far_single, far32, vs_col, vs_mid)
                                 for m in range(2):
                                     slow_t[m] = slow_t[m + 1]
                                     for p in range(kh):
@@ -573,14 +591,12 @@ def run_interval(  # noqa: C901 - numba kernel: the whole control interval in on
                                 _extrapolate(slow_mid, slow_t, t_now, vf_mid_h)
                         else:
                             slow_state[0] = 0  # no slow part now: its samples are stale
-                            induced_velocity(col_h, fseg, core2, vf_col_h)
-                            induced_velocity(mids_h, fseg, core2, vf_mid_h)
+                            _add_velocity(col_h, mids_h, fseg, core2, far_single, far32, vf_col_h, vf_mid_h)
                     else:
                         n_far = (count + 1) * ny + count * (ny + 1) - (2 * ny + 1)
                         fseg = far_buf[: 7 * n_far].reshape((7, n_far))
                         wake_segments(verts[nx], lines, wgam, head, count, near, fseg)
-                        induced_velocity(col_h, fseg, core2, vf_col_h)
-                        induced_velocity(mids_h, fseg, core2, vf_mid_h)
+                        _add_velocity(col_h, mids_h, fseg, core2, far_single, far32, vf_col_h, vf_mid_h)
             for p in range(kh):
                 for d in range(3):
                     vw_col_h[p, d] = vf_col_h[p, d]

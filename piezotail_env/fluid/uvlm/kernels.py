@@ -32,6 +32,7 @@ __all__ = [
     "JIT_OPTIONS",
     "segment_velocity",
     "induced_velocity",
+    "induced_velocity_single",
     "lattice_segment_count",
     "lattice_segments",
     "wake_segments",
@@ -56,37 +57,57 @@ _TINY_DEN = 1e-40
 _COLLINEAR = 1e-24
 
 
-@njit(inline="always", **JIT_OPTIONS)
-def _biot_savart(px, py, pz, ax, ay, az, bx, by, bz, core2):
-    """(r1 x r2, f) with 4 pi v = f (r1 x r2) for a unit segment A -> B: the one Biot-Savart body
-    of the package (see :func:`segment_velocity`). Every kernel calls it; ``inline="always"``
-    inlines it into their loops at numba's IR level, so that LLVM vectorises the loops over
-    segments (a plain call is not vectorised: 3-4x slower)."""
-    r1x = px - ax
-    r1y = py - ay
-    r1z = pz - az
-    r2x = px - bx
-    r2y = py - by
-    r2z = pz - bz
-    cx = r1y * r2z - r1z * r2y
-    cy = r1z * r2x - r1x * r2z
-    cz = r1x * r2y - r1y * r2x
-    r0x = r1x - r2x
-    r0y = r1y - r2y
-    r0z = r1z - r2z
-    r0sq = r0x * r0x + r0y * r0y + r0z * r0z
-    r1sq = r1x * r1x + r1y * r1y + r1z * r1z
-    r2sq = r2x * r2x + r2y * r2y + r2z * r2z
-    # r0 . (r1/|r1| - r2/|r2|) / den over one division: the loop is bound by the vector
-    # square-root and division throughput, so two of the three divisions are saved
-    l1 = math.sqrt(r1sq + _TINY_LEN2)
-    l2 = math.sqrt(r2sq + _TINY_LEN2)
-    num = (r0x * r1x + r0y * r1y + r0z * r1z) * l2 - (r0x * r2x + r0y * r2y + r0z * r2z) * l1
-    c2 = cx * cx + cy * cy + cz * cz
-    f = num / (l1 * l2 * (c2 + core2 * r0sq + _TINY_DEN))
-    if c2 <= _COLLINEAR * r0sq * (r1sq + r2sq):
-        f = 0.0
-    return cx, cy, cz, f
+#: The same guards for the single-precision twin (:func:`induced_velocity_single`): 1e-40 is
+#: below float32's normal range, and float32 round-off of r1 x r2 for a collinear point is ~1e-14
+#: of r1^2 r2^2, so the collinear select is relative 1e-12 there.
+_TINY_DEN_SINGLE = 1e-36
+_COLLINEAR_SINGLE = 1e-12
+
+
+def _make_biot_savart(ftype, tiny_len2: float, tiny_den: float, collinear: float):
+    """The Biot-Savart body in the floating type ``ftype`` (its guards typed as ``ftype``, so a
+    float32 body stays in float32 and vectorises twice as wide)."""
+    tiny_len2 = ftype(tiny_len2)
+    tiny_den = ftype(tiny_den)
+    collinear = ftype(collinear)
+
+    @njit(inline="always", **JIT_OPTIONS)
+    def biot_savart(px, py, pz, ax, ay, az, bx, by, bz, core2):
+        """(r1 x r2, f) with 4 pi v = f (r1 x r2) for a unit segment A -> B: the one Biot-Savart
+        body of the package (see :func:`segment_velocity`). Every kernel calls it; ``inline="always"``
+        inlines it into their loops at numba's IR level, so that LLVM vectorises the loops over
+        segments (a plain call is not vectorised: 3-4x slower)."""
+        r1x = px - ax
+        r1y = py - ay
+        r1z = pz - az
+        r2x = px - bx
+        r2y = py - by
+        r2z = pz - bz
+        cx = r1y * r2z - r1z * r2y
+        cy = r1z * r2x - r1x * r2z
+        cz = r1x * r2y - r1y * r2x
+        r0x = r1x - r2x
+        r0y = r1y - r2y
+        r0z = r1z - r2z
+        r0sq = r0x * r0x + r0y * r0y + r0z * r0z
+        r1sq = r1x * r1x + r1y * r1y + r1z * r1z
+        r2sq = r2x * r2x + r2y * r2y + r2z * r2z
+        # r0 . (r1/|r1| - r2/|r2|) / den over one division: the loop is bound by the vector
+        # square-root and division throughput, so two of the three divisions are saved
+        l1 = math.sqrt(r1sq + tiny_len2)
+        l2 = math.sqrt(r2sq + tiny_len2)
+        num = (r0x * r1x + r0y * r1y + r0z * r1z) * l2 - (r0x * r2x + r0y * r2y + r0z * r2z) * l1
+        c2 = cx * cx + cy * cy + cz * cz
+        f = num / (l1 * l2 * (c2 + core2 * r0sq + tiny_den))
+        if c2 <= collinear * r0sq * (r1sq + r2sq):
+            f = ftype(0.0)
+        return cx, cy, cz, f
+
+    return biot_savart
+
+
+_biot_savart = _make_biot_savart(np.float64, _TINY_LEN2, _TINY_DEN, _COLLINEAR)
+_biot_savart_single = _make_biot_savart(np.float32, _TINY_LEN2, _TINY_DEN_SINGLE, _COLLINEAR_SINGLE)
 
 
 @njit(inline="always", **JIT_OPTIONS)
@@ -131,6 +152,45 @@ def induced_velocity(points, seg, core2, out):
         w = 0.0
         for s in range(n_seg):
             cx, cy, cz, f = _biot_savart(px, py, pz, ax[s], ay[s], az[s], bx[s], by[s], bz[s], core2)
+            f *= gm[s]
+            u += cx * f
+            v += cy * f
+            w += cz * f
+        out[p, 0] += _INV_4PI * u
+        out[p, 1] += _INV_4PI * v
+        out[p, 2] += _INV_4PI * w
+
+
+@njit(**JIT_OPTIONS)
+def induced_velocity_single(points, seg, core2, out):
+    """:func:`induced_velocity` in single precision, for segments far from the points: ``seg`` is a
+    float32 (7, S) segment list; the points (float64, m) are rounded to float32, the sums are
+    float32 and added to the float64 ``out``.
+
+    Round-off: about 6e-8 of the coordinates' magnitude over the point-segment distance (a
+    relative 1e-6 at 9 mm, 0.1 chord, from a 0.3 m wake; tested against :func:`induced_velocity`).
+    Three times the float64 kernel's throughput (0.75 ns per evaluation on one AVX-512 core:
+    twice the vector width and cheaper square roots and divisions).
+    """
+    n_pts = points.shape[0]
+    n_seg = seg.shape[1]
+    ax = seg[0]
+    ay = seg[1]
+    az = seg[2]
+    bx = seg[3]
+    by = seg[4]
+    bz = seg[5]
+    gm = seg[6]
+    c2s = np.float32(core2)
+    for p in range(n_pts):
+        px = np.float32(points[p, 0])
+        py = np.float32(points[p, 1])
+        pz = np.float32(points[p, 2])
+        u = np.float32(0.0)
+        v = np.float32(0.0)
+        w = np.float32(0.0)
+        for s in range(n_seg):
+            cx, cy, cz, f = _biot_savart_single(px, py, pz, ax[s], ay[s], az[s], bx[s], by[s], bz[s], c2s)
             f *= gm[s]
             u += cx * f
             v += cy * f

@@ -23,7 +23,7 @@ collocation points), so the geometry of a deflected tail is a few small mat-vec 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -31,7 +31,15 @@ from piezotail_env.config import TailConfig
 from piezotail_env.fluid.uvlm.kernels import induced_velocity, lattice_geometry
 from piezotail_env.structure.beam import interpolation_matrices
 
-__all__ = ["Stations", "Geometry", "SpanMirror", "build_stations", "build_geometry", "rotation_y"]
+__all__ = [
+    "Stations",
+    "Geometry",
+    "SpanMirror",
+    "build_stations",
+    "with_trailing_offset",
+    "build_geometry",
+    "rotation_y",
+]
 
 
 def rotation_y(theta: float) -> np.ndarray:
@@ -124,6 +132,20 @@ def build_stations(
         x_load=x_load, n_load=n_load, dn_load=dn_load, n_dof=n_dof,
         n_stack=np.ascontiguousarray(np.concatenate([n_vert, n_col, dn_col, n_panel, n_load, dn_load])),
     )  # fmt: skip
+
+
+def with_trailing_offset(st: Stations, cfg: TailConfig, te_offset_m: float) -> Stations:
+    """``st`` with the last ring row's trailing leg moved to c + te_offset_m: only that line and its
+    interpolation row change (what a new time step changes, delta = shed_offset U dt), so this is
+    :func:`build_stations` for the new offset at a fraction of its cost."""
+    x_vert = st.x_vert.copy()
+    x_vert[st.nx] = cfg.chord_m + te_offset_m
+    row, _ = _extrapolated_matrices(x_vert[st.nx :], cfg)
+    n_vert = st.n_vert.copy()
+    n_vert[st.nx] = row[0]
+    n_stack = st.n_stack.copy()
+    n_stack[st.nx] = row[0]
+    return replace(st, x_vert=x_vert, n_vert=n_vert, n_stack=n_stack)
 
 
 @dataclass(frozen=True)
