@@ -1,7 +1,8 @@
 """No silent divergence: every fidelity detects a blown-up state (non-finite, a deflection beyond
-the chord, or a deflection rate beyond 8 x (U + c |theta_t|)) and raises a
-SolverError; the environment turns it into a terminated step with the failure penalty; the
-paper's tail never trips the bounds over the environment's action range."""
+the chord, or a deflection rate beyond 8 x (U + c |theta_t|)) and a bounded but unphysical one (a
+discrete energy budget that misses by more than 5 % destroyed or 50 % created of the work through
+24 steps) and raises a SolverError; the environment turns it into a terminated step with the
+failure penalty; the paper's tail never trips the bounds over the environment's action range."""
 
 import math
 import subprocess
@@ -12,8 +13,9 @@ import numpy as np
 import pytest
 
 import piezotail_env as pt
-from piezotail_env.solvers import DivergenceError, SolverError
-from piezotail_env.solvers.base import check_physical
+from piezotail_env.kinematics import HarmonicPitch
+from piezotail_env.solvers import DivergenceError, SolverError, make_solver
+from piezotail_env.solvers.base import ENERGY_WINDOW_STEPS, EnergyAudit, Trajectory, check_physical
 
 SOFT = pt.TailConfig(substrate_modulus_pa=1e7, piezo=False)
 
@@ -93,3 +95,98 @@ def _random_episode_steps(n_steps, seed):
 
 def test_paper_tail_never_trips_the_bounds_over_ten_thousand_random_steps():
     assert _random_episode_steps(10_000, seed=11) < 100.0
+
+
+def _rigid_spin(n, dt, fluid_power_w):
+    """A rigid tail spun up by its root torque tau = I_0 theta_tt (theta_t = t, theta_tt = 1),
+    with a given fluid power."""
+    beam = make_solver("fast", pt.TailConfig(rigid=True), dt, 1e4).beam
+    tr = Trajectory.empty(n, 0)
+    t = dt * np.arange(1, n + 1)
+    tr.root_torque[:] = beam.rotary_inertia
+    tr.fluid_power[:] = fluid_power_w
+    return beam, tr, t
+
+
+def test_energy_audit_closes_an_exact_budget_and_flags_energy_from_nowhere():
+    """The root's work I_0 theta_t theta_tt is the change of 1/2 I_0 theta_t^2: no defect. Work taken
+    by a fluid that the tail's energy does not lose is energy created; work given by a fluid that
+    the tail does not gain, energy destroyed; both raise at the end of the window."""
+    cfg = pt.TailConfig(rigid=True)
+    dt = 1e-3
+    beam, tr, t = _rigid_spin(3 * ENERGY_WINDOW_STEPS, dt, 0.0)
+    audit = EnergyAudit(beam, cfg)
+    audit.update(tr, t, 1e4, 1, 0.0, dt)
+    assert max(abs(x) for x in audit.extremes) < 1e-12
+    scale = audit.power_scale_w
+    for power, what in ((10.0 * scale, "created"), (-scale, "destroyed")):
+        beam, tr, t = _rigid_spin(3 * ENERGY_WINDOW_STEPS, dt, power)
+        audit = EnergyAudit(beam, cfg)
+        with pytest.raises(DivergenceError, match=f"energy {what}") as info:
+            audit.update(tr, t, 1e4, 1, 0.0, dt)
+        assert info.value.step_index == ENERGY_WINDOW_STEPS + 1  # the first window ends there
+    # the windows run across calls: 10 + 14 steps close one window
+    beam, tr, t = _rigid_spin(30, dt, 10.0 * scale)
+    audit = EnergyAudit(beam, cfg)
+    part = Trajectory(**{k: val[:11] for k, val in vars(tr).items()})
+    audit.update(part, t[:11], 1e4, 1, 0.0, dt)
+    rest = Trajectory(**{k: val[11:] for k, val in vars(tr).items()})
+    with pytest.raises(DivergenceError, match="energy created") as info:
+        audit.update(rest, t[11:], 1e4, 12, 11 * dt, dt)
+    assert info.value.step_index == ENERGY_WINDOW_STEPS + 1
+
+
+@pytest.mark.parametrize("fidelity", ["fast", "accurate", "medium", "reference"])
+def test_energy_budget_closes_on_every_fidelity(fidelity):
+    """Unimorph, 12 deg, k = 11, 48 steps per cycle, 3 cycles from rest: every window's budget
+    within 2 % of its work (measured <= 0.6 %; the bounds are 5 % and 50 %)."""
+    cfg = pt.TailConfig()
+    f = cfg.frequency_hz(11.0)
+    dt = 1.0 / (48 * f)
+    s = make_solver(fidelity, cfg, dt, 2e4, fluid="uvlm")
+    th, thd, thdd = HarmonicPitch(math.radians(12.0), f, ramp_time_s=1.0 / f).evaluate(dt * np.arange(145))
+    s.reset(thdd[0])
+    s.advance(th[1:], thd[1:], thdd[1:])
+    lo, hi = s.energy_audit.extremes
+    assert -0.02 < lo <= hi < 0.02
+
+
+def test_a_load_switch_far_below_the_circuit_time_constant_keeps_the_budget():
+    """15.7 MOhm -> 100 Ohm (R C_p = 64 us against dt = 1.6 ms): the trapezoidal circuit recursion
+    rings at the Nyquist frequency; its dissipation is the mid-step voltage's, which the audit uses
+    (with V^2 / R at the levels this window missed by 74 % "created" on a random env episode)."""
+    cfg = pt.TailConfig()
+    dt = 1.0 / (13.0 * 48)
+    s = make_solver("fast", cfg, dt, 1.57e7, fluid="uvlm")
+    n = 368
+    th, thd, thdd = HarmonicPitch(math.radians(9.0), 4.35, ramp_time_s=0.23).evaluate(
+        dt * np.arange(2 * n + 1)
+    )
+    s.reset(thdd[0])
+    s.advance(th[1 : n + 1], thd[1 : n + 1], thdd[1 : n + 1])
+    s.set_load_resistance(100.0)
+    tr = s.advance(th[n + 1 :], thd[n + 1 :], thdd[n + 1 :])
+    assert abs(tr.voltage[1]) > 2.0 and tr.voltage[1] * tr.voltage[2] < 0.0  # the ringing is there
+    assert max(abs(x) for x in s.energy_audit.extremes) < 0.02
+
+
+def _spurious_mode_case(fidelity, cycles):
+    cfg = pt.TailConfig(piezo=False)
+    f = cfg.frequency_hz(11.0)
+    return pt.simulate(cfg, f, 8.0, 2e4, cycles=cycles, fluid="uvlm", fidelity=fidelity, dt=1.0 / (384 * f))
+
+
+def test_the_spurious_mode_below_the_smallest_time_step_raises_instead_of_a_20_newton_thrust():
+    """Bare tail, k = 11, dt = T/384 = 0.2 ms: a mode the fluid coupling feeds grows from cycle 8 to a
+    bounded 20-40 N thrust (0.085 N converged) that every state bound passes; the numerical damping
+    then destroys the power the fluid gives (the fluid power turns to -44 W against 0.2 W put in at
+    the root). The energy audit raises at cycle 9.5, while the cycle's thrust is within 5 %."""
+    with pytest.raises(DivergenceError, match="energy budget") as info:
+        _spurious_mode_case("accurate", 16)
+    assert 8 * 384 < info.value.step_index < 11 * 384
+
+
+@pytest.mark.slow
+def test_the_spurious_mode_raises_on_the_reference():
+    with pytest.raises(SolverError, match="energy budget|converge"):
+        _spurious_mode_case("reference", 16)

@@ -117,7 +117,8 @@ def test_long_coupled_runs_need_the_numerical_damping():
     """The bare tail at k = 11 and 96 steps per period (the default step): with the paper's rule a
     mode near the Nyquist frequency grows until the coupled step fails (cycle 36 measured; the
     reference fails at cycle 39); with the default rho_inf the cycle-to-cycle change of the thrust
-    decays to round-off."""
+    decays to round-off: the float32 far wake's, 4e-7 N of a 0.09 N thrust (7e-12 N with the far wake
+    in float64)."""
     with pytest.raises(SolverError):
         _nonperiodic_thrust(1.0, 45)
-    assert _nonperiodic_thrust(pt.DEFAULT_RHO_INFINITY, 45) < 1e-9
+    assert _nonperiodic_thrust(pt.DEFAULT_RHO_INFINITY, 45) < 2e-6

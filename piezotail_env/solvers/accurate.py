@@ -22,7 +22,13 @@ from piezotail_env.fluid.linear.operators import FastOperators, build_operators
 from piezotail_env.fluid.uvlm.lattice import Stations, build_stations, lattice_mirrors, with_trailing_offset
 from piezotail_env.fluid.uvlm.solver import UVLMSolver
 from piezotail_env.solvers.accurate_kernel import N_OUT, STATUS_CONVERGENCE, STATUS_OK, run_interval
-from piezotail_env.solvers.base import ConvergenceError, DivergenceError, Trajectory, check_physical
+from piezotail_env.solvers.base import (
+    ConvergenceError,
+    DivergenceError,
+    EnergyAudit,
+    Trajectory,
+    check_physical,
+)
 from piezotail_env.structure.beam import build_beam
 from piezotail_env.structure.newmark import BeamState, NewmarkIntegrator
 
@@ -95,6 +101,8 @@ class AccurateSolver:
                 raise ValueError(f"the accurate fidelity does not take uvlm option {key!r}")
         self.config = config
         self.beam = build_beam(config)
+        #: the discrete energy budget, checked every ENERGY_WINDOW_STEPS steps (no silent divergence)
+        self.energy_audit = EnergyAudit(self.beam, config)
         #: the R-independent matrices of the kernel's generalized-alpha balance
         self._c_mech = np.ascontiguousarray(self.beam.damping)
         self._mass_inv = (
@@ -255,6 +263,7 @@ class AccurateSolver:
         self._aic_hist = np.zeros((3, kh, kh))
         self._bound_t = np.zeros(3)
         self._bound_state = np.zeros(2, dtype=np.int64)
+        self.energy_audit.reset()
         out = Trajectory.empty(1, self.beam.n_dof)
         out.root_torque[0] = self.integrator.root_torque(self.state, 0.0, theta_ddot0)
         return out
@@ -309,17 +318,20 @@ class AccurateSolver:
             raise DivergenceError(self.step_index, t_bad, "non-finite state or load")
         scale = cfg.freestream_speed_m_s + cfg.chord_m * float(np.abs(theta_dot).max(initial=0.0))
         check_physical(q_hist, v_hist, out, cfg.chord_m, scale, self.step_index + 1, s.t, self.dt)
+        first_step = self.step_index + 1
         self._dt_prev = self.dt
         self.step_index += n_steps
         self.state = BeamState(
             s.t + n_steps * self.dt, q, v, a, float(volt[0]), forcing, float(pitch_rate[0])
         )
-        return Trajectory(
+        tr = Trajectory(
             q=q_hist, v=v_hist, voltage=out[:, 5], root_torque=out[:, 4], thrust=out[:, 0],
             lateral_force=out[:, 1], input_power=out[:, 2], fluid_power=out[:, 3],
             propulsive_power=out[:, 0] * cfg.freestream_speed_m_s, newton_iterations=out[:, 6].copy(),
             max_wake_circulation=out[:, 7].copy(),
         )  # fmt: skip
+        self.energy_audit.update(tr, theta_dot, self.load_resistance_ohm, first_step, s.t, self.dt)
+        return tr
 
     def wake_snapshot(self) -> tuple[np.ndarray, np.ndarray] | None:
         """Wake ring circulations (rows, Ny) and vertex lines (rows + 1, Ny + 1, 3), newest first."""

@@ -15,6 +15,7 @@ No Gymnasium here.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
@@ -23,9 +24,14 @@ import numpy as np
 from piezotail_env.config import TailConfig
 
 if TYPE_CHECKING:
+    from piezotail_env.structure.beam import BeamModel
     from piezotail_env.structure.newmark import BeamState
 
 __all__ = [
+    "ENERGY_WINDOW_STEPS",
+    "MAX_ENERGY_CREATED",
+    "MAX_ENERGY_DESTROYED",
+    "EnergyAudit",
     "MAX_DEFLECTION_CHORDS",
     "MAX_RATE_FACTOR",
     "ConvergenceError",
@@ -45,6 +51,16 @@ MAX_DEFLECTION_CHORDS = 1.0
 #: trailing edge moves at c |theta_t|, and the flexible tail amplifies its excursion 1.5-1.8x on the
 #: nonlinear models (A/A_inf), up to 4x on the linear one near its overstated resonance.
 MAX_RATE_FACTOR = 8.0
+
+#: The discrete energy budget of a window of ENERGY_WINDOW_STEPS steps (:class:`EnergyAudit`) may
+#: miss by at most these fractions of the work through the window. Measured on every fidelity
+#: (unimorph, k = 2-11, 8-96 steps per cycle): -2e-3 to +0.17 (the accurate fidelity's one-lattice
+#: step at 8 steps per cycle and k = 11; +5e-3 at 48), 1e-4 on the others; the spurious mode that
+#: the fluid coupling feeds below dt = 0.3 ms reaches -0.3 while its thrust is still within 2x and
+#: -0.85 at 40x (docs/validation.md, "Numerical damping").
+MAX_ENERGY_DESTROYED = 0.05
+MAX_ENERGY_CREATED = 0.5
+ENERGY_WINDOW_STEPS = 24
 
 
 class SolverError(RuntimeError):
@@ -121,6 +137,123 @@ def check_physical(
                 f"{MAX_DEFLECTION_CHORDS:g} chords, {MAX_RATE_FACTOR:g} x)"
             )
         raise DivergenceError(first_step + i, t0 + (i + 1) * dt, reason)
+
+
+def _quadratic(x: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """x_t^T A x_t for every row t of x (n, d)."""
+    return np.sum((x @ a) * x, axis=1)
+
+
+class EnergyAudit:
+    """The tail's discrete energy budget, checked every :data:`ENERGY_WINDOW_STEPS` steps.
+
+    E = 1/2 q_t^T M q_t - theta_t f_theta . q_t + 1/2 theta_t^2 (I_0 - q^T K_G q) + 1/2 q^T K_E q
+    + 1/2 C_p V^2, the energy of the Lagrangian whose Euler-Lagrange equations are eq. 38 (the
+    root torque is d/dt of its theta momentum, ``NewmarkIntegrator.root_torque``) plus the
+    piezo's electric energy, changes by the work of the root torque less the resistor's, the
+    structural damping's and the fluid's (``Trajectory.fluid_power``; trapezoidal rule between
+    levels). A window whose budget misses by more than :data:`MAX_ENERGY_DESTROYED` of the work
+    through it (energy destroyed: the numerical damping absorbing a mode the fluid coupling feeds)
+    or :data:`MAX_ENERGY_CREATED` (energy created) raises :class:`DivergenceError`: such a state
+    is not the model's solution even when it is bounded and finite.
+
+    The work through a window is counted with a floor, the power scale 1/2 rho U_inf^3 b c over the
+    window's duration, so that the start from rest (works of 1e-28 J and their round-off) and very
+    gentle motions are not judged on noise.
+
+    :param beam: the solver's beam (M, C, K_E, K_G, f_theta, I_0, C_p).
+    :param config: the tail (rho, U_inf, b, c of the power scale).
+    """
+
+    def __init__(self, beam: BeamModel, config: TailConfig) -> None:
+        self.beam = beam
+        c = config
+        self.power_scale_w = 0.5 * c.fluid_density * c.freestream_speed_m_s**3 * c.span_m * c.chord_m
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the levels seen (a solver's reset: the next level starts a window)."""
+        self._last: tuple[float, float, float, float, np.ndarray] | None = None
+        self._defect = 0.0
+        self._work = 0.0
+        self._steps = 0
+        #: the smallest and largest defect of the windows since the reset (fractions of their work)
+        self.extremes = (math.inf, -math.inf)
+
+    def update(
+        self, tr: Trajectory, theta_dot: np.ndarray, r_ohm: float, first_step: int, t0: float, dt: float
+    ) -> None:
+        """Account the levels of one :meth:`Solver.advance` (steps ``first_step``, ... at t0 + dt,
+        ...; ``theta_dot`` at those levels, R over them); raise :class:`DivergenceError` at the end
+        of the first window whose budget misses.
+
+        The root's and the fluid's works are the trapezoidal rule of their level powers; the
+        resistor's and the damping's use the mid-step voltage and rates, as the time integration
+        does (eqs. 36, 41-48): the trapezoidal circuit recursion rings at the Nyquist frequency
+        when R C_p is far below dt (R = 100 Ohm), and V^2 / R at the levels would count that
+        ringing's mid-step-free dissipation as work.
+        """
+        if tr.thrust.shape[0] == 0:
+            return
+        b = self.beam
+        th_d = np.asarray(theta_dot, dtype=np.float64)
+        q, v, volt = tr.q, tr.v, tr.voltage
+        energy = 0.5 * th_d**2 * b.rotary_inertia + 0.5 * b.capacitance * volt**2
+        if q.shape[1]:
+            energy += (
+                0.5 * _quadratic(v, b.mass)
+                - th_d * (v @ b.inertial_load)
+                - 0.5 * th_d**2 * _quadratic(q, b.stiffness_geometric)
+                + 0.5 * _quadratic(q, b.stiffness_bending)
+            )
+        p_root = tr.root_torque * th_d
+        net = p_root - tr.fluid_power
+        absolute = np.abs(p_root) + np.abs(tr.fluid_power)
+        first = 0
+        if self._last is None:  # the first level after a reset opens the first window
+            self._last = (float(energy[0]), float(net[0]), float(absolute[0]), float(volt[0]), v[0].copy())
+            first = 1
+        e0, p0, a0, volt0, v0 = self._last
+        energy = np.concatenate([[e0], energy[first:]])
+        net = np.concatenate([[p0], net[first:]])
+        absolute = np.concatenate([[a0], absolute[first:]])
+        volt = np.concatenate([[volt0], volt[first:]])
+        v = np.concatenate([v0[None], v[first:]])
+        if energy.shape[0] < 2:
+            return
+        v_mid = 0.5 * (volt[:-1] + volt[1:])
+        rate_mid = 0.5 * (v[:-1] + v[1:])
+        lost = dt * v_mid**2 / r_ohm
+        if q.shape[1]:
+            lost += dt * _quadratic(rate_mid, b.damping)
+        step_work = 0.5 * dt * (net[:-1] + net[1:]) - lost
+        defect = np.cumsum(np.diff(energy) - step_work)
+        work = np.cumsum(0.5 * dt * (absolute[:-1] + absolute[1:]) + np.abs(lost))
+        n = defect.shape[0]
+        prev_d = prev_w = 0.0  # the sums up to the end of the last window closed here
+        for end in range(ENERGY_WINDOW_STEPS - self._steps - 1, n, ENERGY_WINDOW_STEPS):
+            self._defect += float(defect[end]) - prev_d
+            self._work += float(work[end]) - prev_w
+            prev_d, prev_w = float(defect[end]), float(work[end])
+            self._check(first_step + first + end, t0 + (first + end + 1) * dt, dt)
+        self._defect += float(defect[-1]) - prev_d
+        self._work += float(work[-1]) - prev_w
+        self._steps = (self._steps + n) % ENERGY_WINDOW_STEPS
+        self._last = (float(energy[-1]), float(net[-1]), float(absolute[-1]), float(volt[-1]), v[-1].copy())
+
+    def _check(self, step: int, t: float, dt: float) -> None:
+        ratio = self._defect / (self._work + self.power_scale_w * ENERGY_WINDOW_STEPS * dt)
+        self._defect = self._work = 0.0
+        self.extremes = (min(self.extremes[0], ratio), max(self.extremes[1], ratio))
+        if ratio < -MAX_ENERGY_DESTROYED or ratio > MAX_ENERGY_CREATED:
+            what = "destroyed" if ratio < 0.0 else "created"
+            raise DivergenceError(
+                step, t,
+                f"the energy budget of the last {ENERGY_WINDOW_STEPS} steps misses by {abs(ratio):.3g} of "
+                f"the work through them (energy {what}; bounds {MAX_ENERGY_DESTROYED:g} destroyed, "
+                f"{MAX_ENERGY_CREATED:g} created): a spurious mode, not the model's solution (below "
+                "dt = 0.3 ms, use a longer step or a lower TailConfig.rho_infinity)",
+            )  # fmt: skip
 
 
 @dataclass

@@ -21,7 +21,7 @@ from piezotail_env.config import TailConfig
 from piezotail_env.fluid.linear.operators import DEFAULT_WAKE_LUMPING, FastOperators, build_operators
 from piezotail_env.fluid.uvlm.lattice import build_stations
 from piezotail_env.fluid.uvlm.solver import DEFAULT_SHED_OFFSET, DEFAULT_TIP_INSET
-from piezotail_env.solvers.base import Trajectory, check_physical
+from piezotail_env.solvers.base import EnergyAudit, Trajectory, check_physical
 from piezotail_env.solvers.fast_kernel import N_OUT, run_interval
 from piezotail_env.structure.beam import build_beam
 from piezotail_env.structure.newmark import BeamState, NewmarkIntegrator
@@ -58,6 +58,8 @@ class FastCoupledSolver:
     ) -> None:
         self.config = config
         self.beam = build_beam(config)
+        #: the discrete energy budget, checked every ENERGY_WINDOW_STEPS steps (no silent divergence)
+        self.energy_audit = EnergyAudit(self.beam, config)
         self.dt = float(dt)
         if operators is None:
             operators = build_operators(config, self.dt, uvlm_options, cache_dir=cache_dir,
@@ -125,6 +127,7 @@ class FastCoupledSolver:
         self.gw = np.zeros((ops.capacity, ops.ny))
         self.head = np.array([ops.capacity - 1], dtype=np.int64)
         self.last_circulation = np.zeros(ops.n_panels)
+        self.energy_audit.reset()
         out = Trajectory.empty(1, self.beam.n_dof)
         out.root_torque[0] = self.integrator.root_torque(self.state, 0.0, theta_ddot0)
         return out
@@ -198,9 +201,13 @@ class FastCoupledSolver:
         cfg = self.config
         scale = cfg.freestream_speed_m_s + cfg.chord_m * float(np.abs(theta_dot).max(initial=0.0))
         check_physical(q_hist, v_hist, out, cfg.chord_m, scale, self.step_index - n_steps + 1, s.t, self.dt)
-        return Trajectory(
+        tr = Trajectory(
             q=q_hist, v=v_hist, voltage=out[:, 5], root_torque=out[:, 4], thrust=out[:, 0],
             lateral_force=out[:, 1], input_power=out[:, 2], fluid_power=out[:, 3],
             propulsive_power=out[:, 0] * self.config.freestream_speed_m_s,
             newton_iterations=np.ones(n_steps), max_wake_circulation=np.zeros(n_steps),
         )  # fmt: skip
+        self.energy_audit.update(
+            tr, theta_dot, self.load_resistance_ohm, self.step_index - n_steps + 1, s.t, self.dt
+        )
+        return tr

@@ -29,7 +29,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from piezotail_env.config import TailConfig
-from piezotail_env.solvers.base import ConvergenceError, DivergenceError, Trajectory, check_physical
+from piezotail_env.solvers.base import (
+    ConvergenceError,
+    DivergenceError,
+    EnergyAudit,
+    Trajectory,
+    check_physical,
+)
 from piezotail_env.structure.beam import build_beam
 from piezotail_env.structure.newmark import BeamState, NewmarkIntegrator
 
@@ -96,6 +102,8 @@ class CoupledSolver:
             raise ValueError(f"wake must be one of {WAKE_MODELS}, got {wake!r}")
         self.config = config
         self.beam = build_beam(config)
+        #: the discrete energy budget, checked every ENERGY_WINDOW_STEPS steps (no silent divergence)
+        self.energy_audit = EnergyAudit(self.beam, config)
         self.dt = float(dt)
         self.fluid = fluid
         self.integrator = NewmarkIntegrator(
@@ -150,6 +158,7 @@ class CoupledSolver:
         self._c_a = None
         if self.uvlm is not None:
             self.uvlm.reset()
+        self.energy_audit.reset()
         out = Trajectory.empty(1, self.beam.n_dof)
         out.root_torque[0] = self.integrator.root_torque(self.state, 0.0, theta_ddot0)
         return out
@@ -180,6 +189,9 @@ class CoupledSolver:
             out.newton_iterations[i] = rec.newton_iterations
             if self.uvlm is not None:
                 out.max_wake_circulation[i] = self.uvlm.max_wake_circulation()
+        if n:
+            self.energy_audit.update(out, np.asarray(theta_dot, dtype=np.float64), self.load_resistance_ohm,
+                                     self.step_index - n + 1, s.t - n * self.dt, self.dt)  # fmt: skip
         return out
 
     def wake_snapshot(self) -> tuple[np.ndarray, np.ndarray] | None:
