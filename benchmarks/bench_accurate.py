@@ -66,18 +66,22 @@ def accuracy(
     workers: int,
     env_steps: int = ENV_STEPS_PER_CYCLE,
     knee: float = ENV_STEP_KNEE_REDUCED_FREQUENCY,
+    reference_wake: str = "prescribed",
+    journal: str | None = None,
 ) -> None:
     base = grid(which)
     runs = []
     for c in base:
         common = {k: v for k, v in c.items() if k != "grid"}
         common.update(cycles=8, average_cycles=2, ramp_cycles=2.0, fluid="uvlm")
-        runs.append({**common, "fidelity": "reference"})
+        runs.append({**common, "fidelity": "reference", "wake": reference_wake})
         runs.append({**common, "fidelity": "accurate"})
         n = pt.steps_per_cycle(pt.TailConfig(piezo=c["piezo"]), c["frequency_hz"], env_steps, knee)
         runs.append({**common, "fidelity": "accurate", "dt": 1.0 / (c["frequency_hz"] * n)})
     t0 = time.perf_counter()
-    rows = run_sweep(runs, workers=workers, desc="accurate vs reference")
+    rows = run_sweep(
+        runs, workers=workers, desc="accurate vs reference", journal=journal, resume=journal is not None
+    )
     wall = time.perf_counter() - t0
     names = ["grid", "piezo", "frequency_hz", "pitch_amplitude_deg", "load_resistance_ohm"]
     table = []
@@ -176,6 +180,15 @@ def main() -> None:
         help="reduced frequency above which the environment's steps per cycle grow with k "
         "(default %(default)s)",
     )
+    a.add_argument(
+        "--reference-wake",
+        choices=("prescribed", "free"),
+        default="prescribed",
+        help="the reference's wake model (default %(default)s; free: the same grid as information)",
+    )
+    a.add_argument(
+        "--journal", default=None, help="JSON-lines journal of the finished runs; an existing one is resumed"
+    )
     s = sub.add_parser("speed", help="steps per second: coupled solvers and the env")
     s.add_argument(
         "--k", type=float, action="append", help="reduced frequency (repeatable; default 4 and 11)"
@@ -183,7 +196,9 @@ def main() -> None:
     s.add_argument("--env-steps", type=int, default=30, help="timed env steps per task (default 30)")
     args = ap.parse_args()
     if args.cmd == "accuracy":
-        accuracy(args.grid, args.out, args.workers, args.env_steps, args.knee)
+        accuracy(
+            args.grid, args.out, args.workers, args.env_steps, args.knee, args.reference_wake, args.journal
+        )
     else:
         speed(args.k or [4.0, 11.0], args.env_steps)
 

@@ -22,7 +22,7 @@ from piezotail_env.validation import check_count, check_nonnegative, check_range
 __all__ = ["FIDELITIES", "TASKS", "PiezoTailEnv"]
 
 #: The default fidelity of the environment.
-DEFAULT_FIDELITY = "fast"
+DEFAULT_FIDELITY = "accurate"
 _OBS_CLIP = 10.0
 #: the keys ``reset(options=...)`` takes
 RESET_OPTIONS = ("initial_action",)
@@ -106,15 +106,15 @@ class PiezoTailEnv(gym.Env):
     ``info["solver_failed"] = True`` and the reward is ``-failure_penalty``; call ``reset()``.
 
     ## Arguments
-    ``task`` ("tradeoff"), ``fidelity`` ("fast": the linearised frozen-wake UVLM, ~500 env steps/s
-    per core, exact to first order but overstating the in-water resonance at large amplitude, see
-    docs/fast.md; "medium": the nonlinear UVLM with a coarsened far wake and a looser Newton
-    tolerance, within ~1-2 % of the reference, 2.5-7x faster than it, docs/medium.md; "accurate":
-    the same nonlinear model with one lattice per step in one numba call per interval, ~55 env
-    steps/s per core, within the accuracy targets of the reference at its time step,
-    docs/accurate.md; "reference": the nonlinear UVLM, about one env step per second; the names
-    come from ``piezotail_env.solvers.FIDELITIES``), ``config`` (a TailConfig or a dict of
-    TailConfig fields), ``cycles_per_step`` (1.0), ``transition_cycles`` (0.5), ``spin_up_cycles``
+    ``task`` ("tradeoff"), ``fidelity`` ("accurate", the default: the nonlinear UVLM with one
+    lattice per step in one numba call per interval, ~75 env steps/s per core, within the accuracy
+    targets of the reference at its own time step and at the environment's, docs/accurate.md;
+    "fast": the linearised frozen-wake UVLM, ~600 env steps/s per core, exact to first order but
+    overstating the in-water resonance at large amplitude, docs/fast.md; "medium": the nonlinear
+    UVLM with a coarsened far wake and a looser Newton tolerance, within ~1-2 % of the reference,
+    2.5-7x faster than it, docs/medium.md; "reference": the nonlinear UVLM, about one env step per
+    second; the names come from ``piezotail_env.solvers.FIDELITIES``), ``config`` (a TailConfig or
+    a dict of TailConfig fields), ``cycles_per_step`` (1.0), ``transition_cycles`` (0.5), ``spin_up_cycles``
     (2.0), ``steps_per_cycle`` (48: solver steps per flapping cycle on a fidelity with a variable
     time step, e.g. "accurate", up to the reduced frequency ``step_knee_reduced_frequency`` (7.0),
     growing in proportion to k above it, :func:`piezotail_env.steps_per_cycle`; on the other
@@ -136,6 +136,10 @@ class PiezoTailEnv(gym.Env):
       power) is divided by ``input_power_scale`` = 5: at 1 (the earlier scale) it was clipped at 10
       in 20 % of random steps on the linear model, 11 % on the accurate one; at 5 never (largest
       5.5 in 1,500 random steps). ``render_mode="rgb_array_list"``.
+    * v0, default fidelity "accurate" (was "fast"): the linear model overstated the thrust by up
+      to 4.8x and the harvest by up to 3.7x around the in-water resonance at the paper's 8 deg
+      (docs/fast.md), where policies go; ``fidelity="fast"`` keeps it. On a variable-step fidelity
+      the steps per cycle grow in proportion to k above ``step_knee_reduced_frequency`` = 7.
     """
 
     #: render_fps: one frame per env step in real time at the lowest frequency of the default range

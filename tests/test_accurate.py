@@ -315,3 +315,24 @@ def test_lattice_rebuilds_work_with_the_two_rate_far_wake():
         thrust.append(means[0])
     assert np.isfinite(thrust).all()
     assert thrust[0] == pytest.approx(thrust[1], rel=5e-3)
+
+
+def test_a_reset_solver_repeats_a_fresh_one_whatever_step_it_ran_before():
+    """The first step after reset() starts the BDF2 history at its own step (it once used the step
+    of the run before the reset, and the environment's episodes were not reproducible)."""
+    cfg = pt.TailConfig()
+    f = cfg.frequency_hz(6.0)
+    dt = 1.0 / (48 * f)
+    th, thd, thdd = HarmonicPitch(math.radians(8.0), f, ramp_time_s=1.0 / f).evaluate(dt * np.arange(97))
+    fresh = AccurateSolver(cfg, 2e4, dt, min_time_step=dt / 2)
+    fresh.reset(thdd[0])
+    want = fresh.advance(th[1:], thd[1:], thdd[1:])
+    used = AccurateSolver(cfg, 2e4, dt, min_time_step=dt / 2)
+    used.set_time_step(dt / 2)
+    used.reset(0.0)
+    used.advance(*HarmonicPitch(0.1, 2 * f).evaluate(dt / 2 * np.arange(1, 30)))
+    used.reset(thdd[0])
+    used.set_time_step(dt)
+    got = used.advance(th[1:], thd[1:], thdd[1:])
+    for name in ("q", "voltage", "thrust", "input_power"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)

@@ -75,8 +75,8 @@ def test_env_on_a_soft_tail_terminates_with_the_penalty_and_bounded_rewards():
     assert max(rewards) < 1000.0  # was 4e6 with the observations pinned at +-10 (measured 77-270)
 
 
-def _random_episode_steps(n_steps, seed):
-    env = gym.make("PiezoTail-v0")
+def _random_episode_steps(n_steps, seed, **env_kwargs):
+    env = gym.make("PiezoTail-v0", **env_kwargs)
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
     worst = -math.inf
@@ -93,8 +93,15 @@ def _random_episode_steps(n_steps, seed):
     return worst
 
 
-def test_paper_tail_never_trips_the_bounds_over_ten_thousand_random_steps():
-    assert _random_episode_steps(10_000, seed=11) < 100.0
+def test_paper_tail_never_trips_the_bounds_over_two_thousand_random_steps():
+    """The default (accurate) env; 10,000 steps on it and on the linear model in the slow suite."""
+    assert _random_episode_steps(2_000, seed=11) < 100.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fidelity", ["accurate", "fast"])
+def test_paper_tail_never_trips_the_bounds_over_ten_thousand_random_steps(fidelity):
+    assert _random_episode_steps(10_000, seed=11, fidelity=fidelity) < 100.0
 
 
 def _rigid_spin(n, dt, fluid_power_w):

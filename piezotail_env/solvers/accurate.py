@@ -221,6 +221,8 @@ class AccurateSolver:
             raise ValueError(f"dt must be >= min_time_step = {self.min_time_step:g} s, got {dt!r}")
         if abs(dt - self.dt) > 1e-12 * self.dt:  # a round-off change of the step rebuilds nothing
             self._configure(dt, self.load_resistance_ohm)
+        if self.step_index == 0:  # no step since the reset: the BDF2 history starts at this step
+            self._dt_prev = self.dt
 
     @property
     def n_dof(self) -> int:
