@@ -77,14 +77,14 @@ class PiezoTailEnv(gym.Env):
     | 7 | mean input power (eq. 32) | / (``input_power_scale`` ``power_reference_w``) | W |
     | 8 | mean harvested power V^2/R | / ``harvest_reference_w`` | W |
     | 9 | RMS voltage | / 10 V | V |
+    | 10 | trailing-edge amplitude ratio A/A_inf | - | - |
+    | 11 | trailing-edge slope amplitude | / 0.5 rad | rad |
+    | 12 | task's: demand (``thrust_tracking``), 2 E/E_max - 1 (``tag``), 0 | demand / T_ref | N, J |
+    | 13 | free-stream speed | / 0.33 m/s - 1 | m/s |
 
     Electrical quantities use the step-averaged voltage (V^n + V^{n+1})/2, the one the trapezoidal
     circuit update (eq. 35) dissipates exactly; nodal values would count the decaying (-1)^n ringing
     of that update after a sudden change of R (when dt >> R C_p) as harvest.
-    | 10 | trailing-edge amplitude ratio A/A_inf | - | - |
-    | 11 | trailing-edge slope amplitude | / 0.5 rad | rad |
-    | 12 | thrust demand (``thrust_tracking``; 0 otherwise) | / ``thrust_reference_n`` | N |
-    | 13 | free-stream speed | / 0.33 m/s - 1 | m/s |
 
     ## Rewards
     ``tradeoff``: ``thrust_weight * T/T_ref + harvest_weight * P_h/P_h_ref - effort_weight * P_in/P_ref``.
@@ -94,7 +94,12 @@ class PiezoTailEnv(gym.Env):
     (``power_reference_w``), P_h_ref = ``harvest_reference_w`` (10 mW: the order of the paper's harvest
     at its design point, Table 2, so the harvest term is of order one; its marginal value per unit
     thrust coefficient, about 2.6 at 13 Hz, stays below ``tracking_weight`` so that the tracking task
-    tracks). ``info`` carries every term.
+    tracks). ``tag``: ``thrust_weight * T/T_ref - effort_weight * P_in/P_ref - flat_weight * u``, u
+    the fraction of the sensor's load that the energy store could not cover in the step
+    (:class:`piezotail_env.tasks.TagTask`: a ``store_capacity_j`` store charged by the harvest,
+    a hidden load drawn from ``sensor_load_range_w`` in segments of ``demand_segment_steps``).
+    ``info`` carries every term, and the tag's ``stored_energy_j``, ``state_of_charge``,
+    ``sensor_load_w`` and ``uncovered_energy_j``.
 
     ## Starting State
     The tail at rest in still relative flow; the initial command is drawn uniformly from the action
@@ -121,7 +126,8 @@ class PiezoTailEnv(gym.Env):
     fidelities, per cycle at the highest frequency, a fixed step), the
     action ranges above, ``thrust_weight`` (1.0), ``harvest_weight`` (1.0), ``effort_weight`` (0.2),
     ``tracking_weight`` (4.0), ``thrust_demand_range`` ((0.1, 0.8), thrust coefficients),
-    ``demand_segment_steps`` ((6, 16)), ``flow_speed_range`` (None = the config's U_inf),
+    ``demand_segment_steps`` ((6, 16)), ``store_capacity_j`` (0.02), ``sensor_load_range_w``
+    ((0.005, 0.03)), ``flat_weight`` (2.0), ``flow_speed_range`` (None = the config's U_inf),
     ``harvest_reference_w`` (1e-2), ``input_power_scale`` (5.0), ``failure_penalty`` (10.0),
     ``render_mode`` (None; "rgb_array": ``render()`` returns the current frame; "rgb_array_list":
     the frames drawn during the steps since the last call, the form
@@ -139,7 +145,9 @@ class PiezoTailEnv(gym.Env):
     * v0, default fidelity "accurate" (was "fast"): the linear model overstated the thrust by up
       to 4.8x and the harvest by up to 3.7x around the in-water resonance at the paper's 8 deg
       (docs/fast.md), where policies go; ``fidelity="fast"`` keeps it. On a variable-step fidelity
-      the steps per cycle grow in proportion to k above ``step_knee_reduced_frequency`` = 7.
+      the steps per cycle grow in proportion to k above ``step_knee_reduced_frequency`` = 7. The
+      ``tag`` task (an energy store with a hidden sensor load); observation 12 is the task's own
+      observation (the tag's state of charge).
     """
 
     #: render_fps: one frame per env step in real time at the lowest frequency of the default range
@@ -165,6 +173,9 @@ class PiezoTailEnv(gym.Env):
         tracking_weight: float = 4.0,
         thrust_demand_range: tuple[float, float] = (0.1, 0.8),
         demand_segment_steps: tuple[int, int] = (6, 16),
+        store_capacity_j: float = 0.02,
+        sensor_load_range_w: tuple[float, float] = (0.005, 0.03),
+        flat_weight: float = 2.0,
         flow_speed_range: tuple[float, float] | None = None,
         harvest_reference_w: float = 1e-2,
         input_power_scale: float = 5.0,
@@ -191,7 +202,8 @@ class PiezoTailEnv(gym.Env):
             self.task = make_task(
                 task, thrust_weight=thrust_weight, harvest_weight=harvest_weight, effort_weight=effort_weight,
                 tracking_weight=tracking_weight, thrust_demand_range=thrust_demand_range,
-                demand_segment_steps=demand_segment_steps,
+                demand_segment_steps=demand_segment_steps, store_capacity_j=store_capacity_j,
+                sensor_load_range_w=sensor_load_range_w, flat_weight=flat_weight,
             )  # fmt: skip
         self.fidelity = fidelity
         self.base_config = config
@@ -386,14 +398,16 @@ class PiezoTailEnv(gym.Env):
         demand_c = self.thrust_demand_coefficient()
         stats = self._advance(self.cycles_per_step)
         self._steps += 1
-        self.task.after_step(self.np_random)
         if stats.get("solver_failed"):
+            self.task.after_step(self.np_random)
             self._failed = True
             obs = self._observation(self._zero_stats())
             info = self._info({**self._zero_stats(), **stats}, {"failure": -self.failure_penalty})
             return obs, -float(self.failure_penalty), True, False, info
         self._last_stats = stats
+        # the reward of the step's own schedule (demand, load), then the schedule moves on
         reward, terms = self.task.reward(stats, demand_c, self.reward_scales)
+        self.task.after_step(self.np_random)
         obs = self._observation(stats)
         info = self._info(stats, terms)
         info["thrust_demand_n"] = demand_c * self.thrust_reference_n
@@ -453,7 +467,7 @@ class PiezoTailEnv(gym.Env):
             st["voltage_rms_v"] / 10.0,
             st["tip_amplitude_ratio"],
             st["te_slope_amplitude_rad"] / 0.5,
-            self.thrust_demand_coefficient(),
+            self.task.observation(),
             self.config.freestream_speed_m_s / 0.33 - 1.0,
         ])  # fmt: skip
         obs = np.nan_to_num(obs, nan=0.0, posinf=_OBS_CLIP, neginf=-_OBS_CLIP)
@@ -487,6 +501,7 @@ class PiezoTailEnv(gym.Env):
         info = {k: (float(v) if isinstance(v, (np.floating, np.integer)) else v) for k, v in info.items()}
         if "failure_reason" in st:
             info["failure_reason"] = st["failure_reason"]
+        info.update({k: float(v) for k, v in self.task.info().items()})
         info.update({f"reward_{k}": float(v) for k, v in terms.items()})
         return info
 

@@ -15,11 +15,12 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from piezotail_env.validation import check_nonnegative, check_range, is_integer
+from piezotail_env.validation import check_nonnegative, check_range, check_real, is_integer
 
 __all__ = [
     "TASKS",
     "RewardScales",
+    "TagTask",
     "Task",
     "ThrustTrackingTask",
     "TradeoffTask",
@@ -44,7 +45,10 @@ class Task:
     :param thrust_weight: weight of T / T_ref. :param harvest_weight: weight of P_h / P_h_ref.
     :param effort_weight: weight of -P_in / P_ref. :param tracking_weight: weight of
         -|T - T_d| / T_ref. :param thrust_demand_range: (low, high) demand levels (thrust
-        coefficients). :param demand_segment_steps: (low, high) steps per demand level.
+        coefficients). :param demand_segment_steps: (low, high) steps per demand (or load) level.
+    :param store_capacity_j: the tag's energy store (J). :param sensor_load_range_w: (low, high)
+        levels of the tag's sensor load (W). :param flat_weight: weight of the load's uncovered
+        fraction.
     Every task accepts every keyword (they are env keywords); each uses the ones it names.
     """
 
@@ -61,7 +65,17 @@ class Task:
         tracking_weight: float = 4.0,
         thrust_demand_range: tuple[float, float] = (0.1, 0.8),
         demand_segment_steps: tuple[int, int] = (6, 16),
+        store_capacity_j: float = 0.02,
+        sensor_load_range_w: tuple[float, float] = (0.005, 0.03),
+        flat_weight: float = 2.0,
     ) -> None:
+        self.store_capacity_j = check_real("store_capacity_j", store_capacity_j, 1e-6, 1e3)
+        self.sensor_load_range_w = check_range("sensor_load_range_w", sensor_load_range_w, 0.0, 10.0)
+        if self.sensor_load_range_w[0] <= 0.0:
+            raise ValueError(
+                f"sensor_load_range_w must be a pair 0 < low < high <= 10 (W), got {sensor_load_range_w!r}"
+            )
+        self.flat_weight = check_nonnegative("flat_weight", flat_weight)
         self.thrust_weight = check_nonnegative("thrust_weight", thrust_weight)
         self.harvest_weight = check_nonnegative("harvest_weight", harvest_weight)
         self.effort_weight = check_nonnegative("effort_weight", effort_weight)
@@ -79,14 +93,25 @@ class Task:
         """Start an episode (after the env drew its initial command from ``rng``)."""
 
     def demand_coefficient(self) -> float:
-        """The current thrust demand as a thrust coefficient (observation 12); 0 = none."""
+        """The current thrust demand as a thrust coefficient; 0 = none."""
         return 0.0
+
+    def observation(self) -> float:
+        """The task's own observation (observation 12 of the env), of order one: the thrust demand
+        coefficient by default."""
+        return self.demand_coefficient()
+
+    def info(self) -> dict[str, float]:
+        """The task's state for the env's ``info`` (SI units in the key names)."""
+        return {}
 
     def after_step(self, rng: np.random.Generator) -> None:
         """Advance the task's schedule by one env step."""
 
     def reward(self, stats: dict[str, float], demand_c: float, scales: RewardScales) -> tuple[float, dict]:
-        """(reward, its terms) of one step's statistics under the demand of that step."""
+        """(reward, its terms) of one step's statistics under the demand of that step. Called once
+        per successful step; a task with a state of its own (the tag's energy store) advances it
+        here, from the step's statistics."""
         raise NotImplementedError
 
 
@@ -147,6 +172,84 @@ class ThrustTrackingTask(Task):
         return float(sum(terms.values())), terms
 
 
+class TagTask(Task):
+    """A self-powered tag: an energy store charged by the harvest keeps a sensor running.
+
+    The store holds E in [0, ``store_capacity_j``] (J): E += (P_h - P_s) dt over each step, P_h
+    the step's mean harvested power and dt its duration; a charge above the capacity is lost and
+    the load a flat store cannot cover is the step's uncovered fraction u = deficit / (P_s dt).
+    The sensor's load P_s (W) takes levels drawn uniformly from ``sensor_load_range_w``, each held
+    for a random number of steps in ``demand_segment_steps``; it is not observed (the state of
+    charge is, so the task has memory: the store integrates the past harvest and load). Reward
+    ``thrust_weight T/T_ref - effort_weight P_in/P_ref - flat_weight u``. Observation 12 is
+    2 E / E_max - 1; an episode starts at a state of charge drawn from [0.3, 0.7].
+
+    Defaults: a 20 mJ store (a 40 mF supercapacitor between 1.0 and 1.4 V holds 19 mJ) and a
+    5-30 mW load (an acoustic tag's transmitter duty): the paper's tail harvests 2-15 mW at the
+    gaits that swim most efficiently (4-6 deg, 7-13 Hz on the accurate fidelity) and up to 51 mW
+    at 12 deg, 13 Hz, where T/T_ref - 0.2 P_in/P_ref falls from +0.14 to -0.47, so covering the
+    load costs swimming reward and the store decides how much to pay when (docs/tasks.md).
+    """
+
+    name = "tag"
+    description = "keep a tag's sensor powered from a store the harvest charges, swimming efficiently"
+    #: the state of charge an episode starts at is drawn from this range
+    INITIAL_CHARGE = (0.3, 0.7)
+
+    def __init__(self, **options: Any) -> None:
+        super().__init__(**options)
+        self.energy_j = 0.5 * self.store_capacity_j
+        self.load_w = self.sensor_load_range_w[0]
+        self._step_load_w = 0.0  # the load of the last step (info)
+        self._left = 0
+        self._uncovered_j = 0.0
+
+    def reset(self, rng):
+        self.energy_j = float(rng.uniform(*self.INITIAL_CHARGE)) * self.store_capacity_j
+        self._left = 0
+        self._uncovered_j = 0.0
+        self._next_load(rng)
+        self._step_load_w = 0.0
+
+    def _next_load(self, rng: np.random.Generator) -> None:
+        if self._left <= 0:
+            self.load_w = float(rng.uniform(*self.sensor_load_range_w))
+            self._left = int(rng.integers(self.demand_segment_steps[0], self.demand_segment_steps[1] + 1))
+
+    def after_step(self, rng):
+        self._left -= 1
+        self._next_load(rng)
+
+    def state_of_charge(self) -> float:
+        """E / E_max (-)."""
+        return self.energy_j / self.store_capacity_j
+
+    def observation(self):
+        return 2.0 * self.state_of_charge() - 1.0
+
+    def info(self):
+        return {"stored_energy_j": self.energy_j, "state_of_charge": self.state_of_charge(),
+                "sensor_load_w": self._step_load_w, "uncovered_energy_j": self._uncovered_j}  # fmt: skip
+
+    def store(self, harvested_w: float, duration_s: float) -> float:
+        """Advance the store over one step; returns the uncovered fraction of the load's energy."""
+        self._step_load_w = self.load_w
+        need = self.load_w * duration_s
+        e = self.energy_j + harvested_w * duration_s - need
+        self._uncovered_j = max(0.0, -e)
+        self.energy_j = min(max(e, 0.0), self.store_capacity_j)
+        return self._uncovered_j / need if need > 0.0 else 0.0
+
+    def reward(self, stats, demand_c, scales):
+        uncovered = self.store(stats["harvested_power_w"], stats["duration_s"])
+        terms = {
+            "thrust": self.thrust_weight * (stats["thrust_n"] / scales.thrust_n),
+            "effort": -self.effort_weight * (stats["input_power_w"] / scales.power_w),
+            "flat": -self.flat_weight * uncovered,
+        }
+        return float(sum(terms.values())), terms
+
+
 _TASKS: dict[str, type[Task]] = {}
 
 
@@ -167,6 +270,7 @@ def make_task(name: str, **options: Any) -> Task:
 
 register_task(TradeoffTask)
 register_task(ThrustTrackingTask)
+register_task(TagTask)
 
 #: The registered task names, in registration order.
 TASKS: tuple[str, ...] = tuple(_TASKS)
