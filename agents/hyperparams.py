@@ -17,7 +17,8 @@ justified in ``docs/training.md``; in short:
   stationary objective: the discounted return approximates the average reward) and 0.95 for
   ``thrust_tracking`` (the demand is observed one step ahead and the reward depends on the current
   command, so the task is nearly myopic; a 20-step horizon cuts the return variance: after 60,000
-  steps the deterministic evaluation return was -28 with 0.95 against -80 with 0.995).
+  steps the deterministic evaluation return was -28 with 0.95 against -80 with 0.995); 0.98 for
+  ``tag`` (the energy store carries a gait's consequences over a few load segments).
 * Env steps are expensive (a coupled UVLM solve per cycle), so rollouts are short (``n_steps`` 256 per
   env) and re-used (``n_epochs`` 10); the small MLP (64, 64) is ample for a 14 -> 3 map.
 * ``log_std_init`` -0.5 (std 0.6): with the default std of 1 most sampled actions would be clipped at
@@ -63,6 +64,10 @@ _COMMON: dict[str, Any] = {
 HYPERPARAMS: dict[str, dict[str, Any]] = {
     "tradeoff": {**copy.deepcopy(_COMMON), "gamma": 0.999},
     "thrust_tracking": {**copy.deepcopy(_COMMON), "gamma": 0.95},
+    # the store carries the consequences of a gait for the next steps: a segment of the hidden load
+    # lasts 6-16 steps and the 20 mJ store drains in 5-20 steps at a 30 mW load, so the horizon
+    # must span a few segments (1 / (1 - gamma) = 50 steps, most of a 64-step episode)
+    "tag": {**copy.deepcopy(_COMMON), "gamma": 0.98},
 }
 
 #: Keys of a hyperparameter dict that are not PPO keyword arguments.
