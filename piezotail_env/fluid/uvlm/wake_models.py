@@ -4,7 +4,8 @@ holds one of each and never branches on a wake flag.
 
 * :class:`PrescribedWake`: every wake line moves with the free stream, U dt per step;
 * :class:`FreeWake`: every wake line moves with the local velocity (free stream + bound lattice +
-  wake, forward Euler; all-pairs cost per step);
+  wake; forward Euler or Adams-Bashforth 2; all-pairs cost per step, optionally from the y <= 0
+  half and with the far wake in float32);
 * :class:`ExactWakeInfluence`: every stored ring acts on the body;
 * :class:`CoarsenedWakeInfluence`: for the induced velocity on the body the rings are amalgamated
   into geometric groups (:func:`~piezotail_env.fluid.uvlm.wake.wake_groups`), each one ring with the
@@ -26,6 +27,7 @@ from piezotail_env.fluid.uvlm.kernels import (
     coarse_wake_segment_count,
     coarse_wake_segments,
     induced_velocity,
+    induced_velocity_single,
     near_wake_segments,
 )
 from piezotail_env.fluid.uvlm.wake import WakeBuffer, wake_groups
@@ -80,23 +82,97 @@ class PrescribedWake(WakeConvection):
 
 
 class FreeWake(WakeConvection):
-    """Convection with the local velocity (forward Euler): free stream + bound + wake at every
-    wake vertex and the shed line (all pairs)."""
+    """Convection with the local velocity: free stream + bound + wake at every wake vertex and the
+    shed line (all pairs), by forward Euler or the second-order Adams-Bashforth rule.
+
+    :param span_symmetry: evaluate the velocity at the vertices with y <= 0 of each line and
+        mirror it, (u, v, w)(x, -y, z) = (u, -v, w)(x, y, z): exact for the model's symmetric
+        vortex system (:class:`~piezotail_env.fluid.uvlm.lattice.SpanMirror`); 6 of 11 vertices
+        of the paper's lines.
+    :param single_precision: the wake segments that do not touch the shed line in float32
+        (:func:`~piezotail_env.fluid.uvlm.kernels.induced_velocity_single`, three times the
+        throughput; the bound lattice and the segments on the shed line, which sit within a row
+        of the trailing edge, stay float64).
+    :param scheme: "euler" (x += dt v^n, first order) or "ab2" (x += dt ((1 + w/2) v^n - w/2
+        v^{n-1}), w = dt / dt_prev, second order; a line's first move, from the shed line, is
+        Euler's). The history is kept per buffer slot and dropped when the wake is reset.
+    """
 
     name = "free"
+    SCHEMES = ("euler", "ab2")
 
-    def convect(self, wake, te_line, bound_segments, speed, dt, core2):
+    def __init__(
+        self, span_symmetry: bool = False, single_precision: bool = False, scheme: str = "euler"
+    ) -> None:
+        if scheme not in self.SCHEMES:
+            raise ValueError(f"scheme must be one of {self.SCHEMES}, got {scheme!r}")
+        self.span_symmetry = bool(span_symmetry)
+        self.single_precision = bool(single_precision)
+        self.scheme = scheme
+        self._prev: np.ndarray | None = None  # (capacity, Ny + 1, 3) the last velocity per slot
+        self._has = np.zeros(0, dtype=bool)
+        self._version = -2
+        self._dt = 0.0
+
+    def velocity(self, wake: WakeBuffer, te_line: np.ndarray, bound_segments: np.ndarray, speed: float,
+                 core2: float) -> np.ndarray:  # fmt: skip
+        """The velocity (m/s) at the shed line and every stored line, ((count + 1) (Ny + 1), 3),
+        newest first."""
         slots = wake.slots()
-        pts = np.ascontiguousarray(np.concatenate([te_line, wake.lines[slots].reshape(-1, 3)], axis=0))
+        npl = wake.ny + 1
+        lines = np.concatenate([te_line[None], wake.lines[slots]], axis=0)  # (count + 1, Ny + 1, 3)
+        half = (npl + 1) // 2 if self.span_symmetry else npl  # j = 0 .. Ny/2: y <= 0
+        pts = np.ascontiguousarray(lines[:, :half].reshape(-1, 3))
         vel = np.zeros_like(pts)
         vel[:, 0] = speed
         induced_velocity(pts, bound_segments, core2, vel)
-        for seg_w in wake.segments(te_line):
-            if seg_w.shape[1]:
-                induced_velocity(pts, seg_w, core2, vel)
+        near, far = wake.segments(te_line)
+        if near.shape[1]:
+            induced_velocity(pts, near, core2, vel)
+        if far.shape[1]:
+            if self.single_precision:
+                induced_velocity_single(pts, np.ascontiguousarray(far, dtype=np.float32), core2, vel)
+            else:
+                induced_velocity(pts, far, core2, vel)
+        vel = vel.reshape(lines.shape[0], half, 3)
+        if not self.span_symmetry:
+            return vel.reshape(-1, 3)
+        full = np.empty_like(lines)
+        full[:, :half] = vel
+        mirrored = vel[:, : npl - half][:, ::-1]  # j > Ny/2 from Ny - j
+        full[:, half:] = mirrored
+        full[:, half:, 1] *= -1.0
+        if npl % 2:  # the vertex on y = 0: v = 0 by symmetry
+            full[:, half - 1, 1] = 0.0
+        return full.reshape(-1, 3)
+
+    def convect(self, wake, te_line, bound_segments, speed, dt, core2):
+        slots = wake.slots()
         npl = wake.ny + 1
+        vel = self.velocity(wake, te_line, bound_segments, speed, core2)
+        v_lines = vel[npl:].reshape(wake.count, npl, 3)
+        if self.scheme == "euler":
+            if wake.count:
+                wake.lines[slots] += dt * v_lines
+            return te_line + dt * vel[:npl]
+        if self._prev is None or self._prev.shape[:2] != (wake.capacity, npl):
+            self._prev = np.zeros((wake.capacity, npl, 3))
+            self._has = np.zeros(wake.capacity, dtype=bool)
+        if wake.version != self._version + 1:  # a reset (or another wake): no history
+            self._has[:] = False
         if wake.count:
-            wake.lines[slots] += dt * vel[npl:].reshape(wake.count, npl, 3)
+            w = dt / self._dt if self._dt > 0.0 else 1.0
+            has = self._has[slots]
+            step = dt * v_lines
+            step[has] = dt * ((1.0 + 0.5 * w) * v_lines[has] - 0.5 * w * self._prev[slots[has]])
+            wake.lines[slots] += step
+            self._prev[slots] = v_lines
+            self._has[slots] = True
+        nxt = (wake.head + 1) % wake.capacity  # where the shed line goes
+        self._prev[nxt] = vel[:npl]
+        self._has[nxt] = True
+        self._version = wake.version
+        self._dt = dt
         return te_line + dt * vel[:npl]
 
 

@@ -1,0 +1,99 @@
+"""The free wake's convection: the time-integration order on a textbook case (a co-rotating pair
+of vortex filaments), and its cost-saving evaluations (span symmetry, float32) against the exact
+all-pairs evaluation."""
+
+import math
+
+import numpy as np
+import pytest
+
+import piezotail_env as pt
+from piezotail_env.fluid.uvlm.wake import WakeBuffer
+from piezotail_env.fluid.uvlm.wake_models import FreeWake
+from piezotail_env.kinematics import HarmonicPitch
+from piezotail_env.solvers.reference import CoupledSolver
+
+
+def _corotating_pair(scheme, n_steps, d=0.01, gamma=1e-3, ny=40, span=4.0):
+    """Two straight filaments of circulation gamma (m^2/s), d apart, 400 d long (a 2-D pair at the
+    middle vertices), stored as wake lines 1 and 2; the shed line carries -2 gamma 1000 m away.
+    In 2-D they turn about their midpoint at Omega = gamma / (pi d^2). Marched over a quarter turn;
+    returns the middle vertices of both and the turn angle (deg)."""
+    wake = WakeBuffer(3, ny)
+    y = np.linspace(-span / 2, span / 2, ny + 1)
+
+    def line(x, z):
+        return np.stack([np.full(ny + 1, x), y, np.full(ny + 1, z)], axis=-1)
+
+    wake.shed(line(0.0, -d / 2), np.full(ny, -gamma))  # line 2: -Gamma_2 = gamma on its spanwise legs
+    wake.shed(line(0.0, d / 2), np.full(ny, -2 * gamma))  # line 1: Gamma_2 - Gamma_1 = gamma
+    far = line(-1e3, 0.0)
+    conv = FreeWake(span_symmetry=True, scheme=scheme)
+    omega = gamma / (math.pi * d * d)
+    dt = 0.5 * math.pi / omega / n_steps
+    for _ in range(n_steps):
+        conv.convect(wake, far, np.zeros((7, 0)), 0.0, dt, (1e-3 * d) ** 2)
+        wake.version += 1  # the bookkeeping of a shed row, without one: the history stays valid
+    s = wake.slots()
+    a, b = wake.lines[s[0], ny // 2], wake.lines[s[1], ny // 2]
+    return a, b, math.degrees(math.atan2(a[0] - b[0], a[2] - b[2]))
+
+
+def test_the_free_wake_convection_orders_on_a_corotating_vortex_pair():
+    """Forward Euler converges at first order, Adams-Bashforth 2 at second (errors against a
+    3200-step AB2 run at 50-400 steps per quarter turn; measured orders 0.97-0.99 and 2.01-2.02);
+    the turn is the 2-D pair's, 90 deg in a quarter period, to 0.002 deg."""
+    ref_a, ref_b, angle = _corotating_pair("ab2", 3200)
+    assert angle == pytest.approx(90.0, abs=2e-3)
+    assert np.linalg.norm(ref_a - ref_b) == pytest.approx(0.01, rel=1e-4)
+    for scheme, order in (("euler", 1.0), ("ab2", 2.0)):
+        errs = []
+        for n in (50, 100, 200):
+            a, b, _ = _corotating_pair(scheme, n)
+            errs.append(np.linalg.norm(a - ref_a) + np.linalg.norm(b - ref_b))
+        observed = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+        np.testing.assert_allclose(observed, order, atol=0.1)
+
+
+def test_ab2_starts_over_after_a_reset_and_refuses_unknown_schemes():
+    with pytest.raises(ValueError, match="scheme"):
+        FreeWake(scheme="rk4")
+    a1, _, _ = _corotating_pair("euler", 1)
+    a2, _, _ = _corotating_pair("ab2", 1)  # one step: no history yet, Euler's step
+    np.testing.assert_array_equal(a1, a2)
+
+
+class _Probe(FreeWake):
+    """The all-pairs convection, which at the step with ``at`` stored rows also evaluates the
+    velocity in the cheaper ways (on the same wake, shed line and bound lattice)."""
+
+    def __init__(self, at):
+        super().__init__(span_symmetry=False, single_precision=False)
+        self.at = at
+        self.seen = None
+
+    def convect(self, wake, te_line, bound_segments, speed, dt, core2):
+        if wake.count == self.at:
+            self.seen = [FreeWake(sym, single).velocity(wake, te_line, bound_segments, speed, core2)
+                         for sym, single in ((False, False), (True, False), (True, True))]  # fmt: skip
+        return super().convect(wake, te_line, bound_segments, speed, dt, core2)
+
+
+def test_span_symmetry_and_float32_change_the_free_wake_velocity_by_round_off_only():
+    """A coupled unimorph run with a free wake, k = 6, 8 deg, at 60 rows: the velocity at every wake
+    vertex from the y <= 0 half mirrored equals the all-pairs one to 1e-12 (the wake is symmetric
+    to round-off there), and with the far wake segments in float32 to 1e-5 of the largest."""
+    cfg = pt.TailConfig()
+    f = cfg.frequency_hz(6.0)
+    dt = pt.default_time_step(cfg, f)
+    th, thd, thdd = HarmonicPitch(math.radians(8.0), f, ramp_time_s=1.0 / f).evaluate(dt * np.arange(62))
+    s = CoupledSolver(cfg, 2e4, dt, fluid="uvlm", wake="free")
+    probe = _Probe(60)
+    s.uvlm.wake_convection = probe
+    s.reset(thdd[0])
+    s.advance(th[1:], thd[1:], thdd[1:])
+    exact, mirrored, single = probe.seen
+    scale = np.abs(exact).max()
+    assert np.abs(mirrored - exact).max() < 1e-12 * scale
+    err = np.abs(single - exact).max()
+    assert 1e-12 * scale < err < 1e-5 * scale
