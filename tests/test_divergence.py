@@ -194,6 +194,10 @@ def test_the_spurious_mode_below_the_smallest_time_step_raises_instead_of_a_20_n
 
 
 @pytest.mark.slow
-def test_the_spurious_mode_raises_on_the_reference():
-    with pytest.raises(SolverError, match="energy budget|converge"):
-        _spurious_mode_case("reference", 16)
+def test_the_reference_has_no_spurious_mode_at_that_step():
+    """The mode is the accurate fidelity's (its one lattice per step): the reference runs the same
+    16 periods steadily (cycle-mean thrust 0.0852 N, periodic to 1e-4 over the last 8 periods)."""
+    res = _spurious_mode_case("reference", 16)
+    means = res.thrust.reshape(16, -1).mean(axis=1)
+    assert means[-1] == pytest.approx(0.0852, rel=2e-3)
+    assert np.ptp(means[8:]) < 1e-4 * abs(means[-1])
