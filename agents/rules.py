@@ -1,0 +1,102 @@
+"""Hand-written feedback rules, one per task: the baseline a learned policy must beat besides the
+best constant command (same :class:`~agents.rollout.Policy` protocol as the trained agents).
+
+Each rule reads only what the agent observes and states its physics in its docstring; the numbers
+it uses come from the accurate fidelity's steady landscape (docs/tasks.md,
+``benchmarks/tag_landscape.py``), not from tuning on episodes.
+
+* :class:`TrackingRule` (``thrust_tracking``): integral control of the thrust on the observed demand.
+* :class:`TagRule` (``tag``): a gait chosen by the state of charge.
+* :func:`rule_for`: the rule of a task by name.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["RULES", "TagRule", "TrackingRule", "rule_for"]
+
+#: Observation indices the rules read (the env docstring's table).
+_OBS_THRUST = 5
+_OBS_TASK = 12
+
+
+class TrackingRule:
+    """Integral control of the thrust (``thrust_tracking``).
+
+    At ``frequency_hz`` (13 Hz: the harvest grows with the frequency, and the thrust there rises
+    monotonically with the amplitude, 0.03 N at 2 deg to 0.75 N at 12 deg) and R = R_opt(f), the
+    amplitude moves each step by ``gain_deg`` degrees per unit of thrust-coefficient error,
+    theta_0 += gain (C_T,demand - C_T,observed), within the env's range. Observations 5 (the last
+    step's thrust / T_ref) and 12 (the demand / T_ref). The slope at 13 Hz is dC_T/dtheta_0 =
+    1/6.5 per deg between 4 and 8 deg, so the default gain of 8 deg shrinks a constant demand's
+    error by a factor 1 - 8/6.5 = -0.23 per step (one overshoot, then settled).
+
+    :param env: the PiezoTail-v0 env (wrapped or not) whose action map the rule uses.
+    """
+
+    def __init__(self, env, gain_deg: float = 8.0, frequency_hz: float = 13.0) -> None:
+        self.env = env.unwrapped
+        self.gain_deg = float(gain_deg)
+        self.frequency_hz = float(frequency_hz)
+        self.amplitude_deg = 0.0
+        self.reset(0)
+
+    def reset(self, seed: int) -> None:
+        """Start an episode at the middle of the amplitude range (the rule is deterministic)."""
+        self.amplitude_deg = 0.5 * sum(self.env.amplitude_range_deg)
+
+    def predict(self, obs: np.ndarray) -> np.ndarray:
+        """The action for the next step (float32)."""
+        lo, hi = self.env.amplitude_range_deg
+        error = float(obs[_OBS_TASK]) - float(obs[_OBS_THRUST])
+        self.amplitude_deg = min(hi, max(lo, self.amplitude_deg + self.gain_deg * error))
+        r_opt = self.env.base_config.optimal_resistance_ohm(self.frequency_hz)
+        return self.env.command_to_action(self.amplitude_deg, self.frequency_hz, r_opt)
+
+
+class TagRule:
+    """A gait by the state of charge (``tag``).
+
+    At a state of charge of ``soc_high`` or more, the efficient gait, 4 deg at 7 Hz (swim reward
+    T/T_ref - 0.2 P_in/P_ref = +0.138, within 0.006 of the landscape's best, harvesting 4.4 mW);
+    below it, 13 Hz with the amplitude rising linearly from 6 deg at ``soc_high`` to 12 deg at an
+    empty store (the harvest grows with the amplitude at the top frequency, 15 mW to 51 mW, at a
+    falling swim reward, +0.12 to -0.48). R = R_opt(f) throughout. Observation 12 (2 SoC - 1).
+
+    :param env: the PiezoTail-v0 env (wrapped or not) whose action map the rule uses.
+    """
+
+    def __init__(self, env, soc_high: float = 0.6) -> None:
+        self.env = env.unwrapped
+        if not 0.0 < soc_high <= 1.0:
+            raise ValueError(f"soc_high must be in (0, 1], got {soc_high!r}")
+        self.soc_high = float(soc_high)
+
+    def reset(self, seed: int) -> None:
+        """Nothing to reset (the rule has no state of its own)."""
+
+    def predict(self, obs: np.ndarray) -> np.ndarray:
+        """The action for the next step (float32)."""
+        soc = 0.5 * (float(obs[_OBS_TASK]) + 1.0)
+        if soc >= self.soc_high:
+            amp, f = 4.0, 7.0
+        else:
+            amp, f = 6.0 + 6.0 * (self.soc_high - soc) / self.soc_high, 13.0
+        return self.env.command_to_action(amp, f, self.env.base_config.optimal_resistance_ohm(f))
+
+
+#: The rule of each task that has one (``tradeoff`` has none: its best policy is a constant).
+RULES = {"thrust_tracking": TrackingRule, "tag": TagRule}
+
+
+def rule_for(env):
+    """The hand-written rule of ``env``'s task.
+
+    :raises ValueError: for a task without one, naming the tasks that have one.
+    """
+    task = env.unwrapped.task.name
+    if task not in RULES:
+        raise ValueError(f"the task {task!r} has no hand-written rule (the rules: {sorted(RULES)}); "
+                         "its best policy is a constant command (agents.baselines.grid_search)")  # fmt: skip
+    return RULES[task](env)

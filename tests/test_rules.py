@@ -1,0 +1,59 @@
+"""The hand-written rules: what they command from what they observe, and that they run."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import piezotail_env  # noqa: F401  (registers PiezoTail-v0)
+from agents.rules import RULES, TagRule, TrackingRule, rule_for
+
+SMALL = {"config": {"n_chordwise": 4, "n_spanwise": 4, "n_elements": 4}, "steps_per_cycle": 16,
+         "spin_up_cycles": 0.5}  # fmt: skip
+
+
+def _obs(thrust_c=0.0, task_obs=0.0):
+    obs = np.zeros(14, dtype=np.float32)
+    obs[5], obs[12] = thrust_c, task_obs
+    return obs
+
+
+def test_the_tracking_rule_integrates_the_thrust_error_at_13_hz_and_r_opt():
+    env = gym.make("PiezoTail-v0", task="thrust_tracking", **SMALL)
+    base = env.unwrapped
+    rule = TrackingRule(env)
+    amp0 = rule.amplitude_deg
+    a = rule.predict(_obs(thrust_c=0.2, task_obs=0.5))  # 0.3 too little thrust: + 2.4 deg
+    amp, f, r = base.action_to_command(a)
+    assert amp == pytest.approx(amp0 + 8.0 * 0.3, rel=1e-5)
+    assert f == pytest.approx(13.0, rel=1e-5)
+    assert r == pytest.approx(base.base_config.optimal_resistance_ohm(13.0), rel=1e-4)
+    for _ in range(50):  # far too much thrust: held at the range's bottom
+        a = rule.predict(_obs(thrust_c=5.0, task_obs=0.1))
+    assert base.action_to_command(a)[0] == pytest.approx(base.amplitude_range_deg[0], rel=1e-5)
+    rule.reset(1)
+    assert rule.amplitude_deg == amp0
+
+
+def test_the_tag_rule_swims_efficiently_when_full_and_harvests_harder_as_the_store_empties():
+    env = gym.make("PiezoTail-v0", task="tag", **SMALL)
+    base = env.unwrapped
+    rule = TagRule(env)
+    amp, f, _ = base.action_to_command(rule.predict(_obs(task_obs=0.5)))  # SoC 0.75
+    assert (amp, f) == pytest.approx((4.0, 7.0), rel=1e-5)
+    amps = [base.action_to_command(rule.predict(_obs(task_obs=2 * soc - 1)))[0] for soc in (0.59, 0.3, 0.0)]
+    assert amps[0] < amps[1] < amps[2] == pytest.approx(12.0, rel=1e-5)
+    assert base.action_to_command(rule.predict(_obs(task_obs=-1.0)))[1] == pytest.approx(13.0, rel=1e-5)
+    with pytest.raises(ValueError, match="soc_high"):
+        TagRule(env, soc_high=0.0)
+
+
+def test_every_rule_runs_an_episode_and_tasks_without_one_are_refused():
+    for task in RULES:
+        env = gym.make("PiezoTail-v0", task=task, max_episode_steps=3, **SMALL)
+        rule = rule_for(env)
+        obs, _ = env.reset(seed=0)
+        for _ in range(3):
+            obs, r, term, trunc, info = env.step(rule.predict(obs))
+            assert np.isfinite(r) and not info["solver_failed"]
+    with pytest.raises(ValueError, match="no hand-written rule"):
+        rule_for(gym.make("PiezoTail-v0", task="tradeoff", **SMALL))
