@@ -85,10 +85,11 @@ def make_env(
         if reserved in env_kwargs:
             raise ValueError(f"pass {reserved!r} with its own option (--{reserved.replace('_', '-')}), "
                              "not inside --env-kwargs")  # fmt: skip
-    if multiprocessing.parent_process() is not None:  # a vectorised worker
+    if multiprocessing.parent_process() is not None:  # a vectorised worker, or a Dask worker process
         limit_threads(worker_threads)
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        if threading.current_thread() is threading.main_thread():  # a Dask task runs in another thread
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
     try:
         gym.spec(_import_env_package(env_id))
     except (gym.error.Error, ImportError) as exc:  # unknown id, or 'module:Id' whose module fails

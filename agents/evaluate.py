@@ -16,13 +16,15 @@ progress CSVs) and, with ``--video``, an MP4 (RecordVideo) or GIF of the first e
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
+import functools
 import importlib.util
 import json
 import os
 import sys
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +52,7 @@ from agents.cli_utils import (
 )
 from agents.envs import DEFAULT_ENV_ID, make_env
 from agents.rollout import STEP_KEYS, Episode, run_episode, summarize_episode
+from piezotail_env.cluster import EXTRA_HINT
 from piezotail_env.tasks import TASKS
 
 __all__ = [
@@ -65,6 +68,11 @@ __all__ = [
 ]
 
 PROG = "python -m agents.evaluate"
+#: The grid search's journal in --out (one JSON line per scored command; removed once grid.csv is written).
+GRID_JOURNAL = "grid.partial.jsonl"
+#: Most --workers of the grid search.
+MAX_WORKERS = 1024
+EXIT_INTERRUPTED = 130
 #: Largest --seed (numpy and Gymnasium take seeds below 2**32; the grid search adds 10000).
 MAX_SEED = 2**31 - 1
 
@@ -445,6 +453,29 @@ def build_parser() -> argparse.ArgumentParser:
         help="grid search: episodes per command, >= 1, seeds from --seed + 10000 (default 1)",
     )
     p.add_argument(
+        "--workers",
+        type=int_in_range(1, MAX_WORKERS),
+        default=None,
+        metavar="N",
+        help=f"grid search: worker processes on this machine, 1 to {MAX_WORKERS} (default: all cores); more "
+        f"than one runs a Dask LocalCluster (the cluster extra: {EXTRA_HINT}), one scores the commands here "
+        "in order; the rows are the same either way",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="grid search on an existing Dask cluster: its scheduler's tcp://HOST:PORT or the JSON file of "
+        "'dask scheduler --scheduler-file FILE' (docs/cluster.md); not with --workers",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="grid search: take the commands that an interrupted run into the same --out scored (journalled "
+        "in --out/grid.partial.jsonl as each one ends) and score only the rest; refused when the journal "
+        "was written with other settings",
+    )
+    p.add_argument(
         "--task",
         choices=TASKS,
         default=None,
@@ -504,10 +535,69 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error("give MODEL_DIR (a trained run) or --baseline random|constant")
     if args.command is not None and (args.baseline != "constant" or len(args.command) != 3):
         parser.error("--command needs --baseline constant and three numbers THETA0_DEG,F_HZ,R_OHM")
+    grid_options = [o for o, v in (("--workers", args.workers), ("--scheduler", args.scheduler),
+                                   ("--resume", args.resume or None)) if v is not None]  # fmt: skip
+    if grid_options and (args.baseline != "constant" or args.command is not None):
+        parser.error(f"{', '.join(grid_options)}: only for the grid search (--baseline constant without "
+                     "--command)")  # fmt: skip
+    if args.workers is not None and args.scheduler is not None:
+        parser.error("--workers and --scheduler exclude each other (the cluster's workers score the grid)")
     try:
         return _run(args)
     except (ValueError, FileNotFoundError) as exc:
         parser.fail(exc)
+    except KeyboardInterrupt:
+        journal = args.out / GRID_JOURNAL
+        hint = (f"; the scored commands are in {journal}: run the same command with --resume to score the "
+                "rest" if journal.exists() else "")  # fmt: skip
+        print(f"{PROG}: interrupted{hint}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+@contextlib.contextmanager
+def _grid_engine(args: argparse.Namespace) -> Iterator[tuple[int, Any]]:
+    """(workers, client) of the grid search: --scheduler's client (closed afterwards), else --workers
+    (default all cores; one, with a note, when Dask is missing). ValueError naming the option when Dask
+    is needed and missing, or no scheduler answers."""
+    from piezotail_env.cluster import connect, distributed_available
+    from piezotail_env.sweep import default_workers
+
+    if args.scheduler is not None or (args.workers or 1) > 1:
+        if not distributed_available():
+            option = "--scheduler" if args.scheduler is not None else f"--workers {args.workers}"
+            raise ValueError(f"{option} needs Dask distributed, which is not installed: {EXTRA_HINT}")
+    if args.scheduler is None:
+        workers = args.workers
+        if workers is None:
+            workers = default_workers() if distributed_available() else 1
+            if default_workers() > 1 and workers == 1:
+                print(f"{PROG}: note: Dask is not installed ({EXTRA_HINT}): the grid search runs on 1 worker",
+                      file=sys.stderr)  # fmt: skip
+        yield workers, None
+        return
+    try:
+        client = connect(args.scheduler)
+    except ValueError as exc:
+        raise ValueError(f"--scheduler: {exc}") from None
+    if not client.nthreads():
+        print(f"{PROG}: note: the scheduler {args.scheduler} has no worker yet: the grid search waits for "
+              f"'dask worker {args.scheduler}'", file=sys.stderr)  # fmt: skip
+    try:
+        yield 1, client
+    finally:
+        client.close()
+
+
+def _grid_search(args: argparse.Namespace, env_args: dict[str, Any], grid, out: Path):
+    """The grid search of ``--baseline constant``, journalled in ``out``; writes ``grid.csv``."""
+    with _grid_engine(args) as (workers, client):
+        result = grid_search(functools.partial(make_env, **env_args), *grid, episodes=args.grid_episodes,
+                             seed=args.seed + 10_000, progress=True, workers=workers, client=client,
+                             journal=out / GRID_JOURNAL, resume=args.resume,
+                             journal_meta={"env": jsonable(env_args)})  # fmt: skip
+    _write_csv(out / "grid.csv", result.rows)
+    (out / GRID_JOURNAL).unlink(missing_ok=True)
+    return result
 
 
 def _check_video(path: Path) -> None:
@@ -629,9 +719,7 @@ def _run(args: argparse.Namespace) -> int:  # noqa: C901 - checks first, then th
             if args.command is not None:
                 policy = ConstantPolicy.from_command(env, *args.command)
             else:
-                result = grid_search(lambda: make_env(**env_args), *grid, episodes=args.grid_episodes,
-                                     seed=args.seed + 10_000, progress=True)  # fmt: skip
-                _write_csv(out / "grid.csv", result.rows)
+                result = _grid_search(args, env_args, grid, out)
                 policy = result.best
                 extra["grid_best"] = result.best_row
             name = "constant {:.3g} deg, {:.3g} Hz, {:.3g} Ohm".format(*policy.command)

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from piezotail_env._version import __version__
+from piezotail_env.cluster import EXTRA_HINT
 from piezotail_env.config import TailConfig
 from piezotail_env.simulate import MAX_FREQUENCY_HZ, default_time_step, simulate
 from piezotail_env.solvers.base import SolverError
@@ -77,6 +78,25 @@ def _fidelity_option(p: argparse.ArgumentParser, what: str) -> None:
         default="reference",
         help=f"{what} (default reference): "
         + "; ".join(f"'{n}' = {fidelity_info(n).summary}" for n in FIDELITIES).replace("%", "%%"),
+    )
+
+
+def _engine_options(p: argparse.ArgumentParser) -> None:
+    """--workers and --scheduler: where the runs go (piezotail_env.cluster)."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help=f"worker processes on this machine, in [1, {_MAX_WORKERS}] (default: all cores); more than "
+        f"one runs a Dask LocalCluster (needs the cluster extra: {EXTRA_HINT}), one runs here in order",
+    )
+    g.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run on an existing Dask cluster: its scheduler's tcp://HOST:PORT, or the JSON file of "
+        "'dask scheduler --scheduler-file FILE' (docs/cluster.md); checked by connecting before any run",
     )
 
 
@@ -233,7 +253,8 @@ def build_parser() -> argparse.ArgumentParser:
         "sweep",
         help="a grid of runs over frequency (or k) and R, in parallel, written to CSV + JSON",
         description="Run simulate over the Cartesian product of frequencies (or reduced frequencies) "
-        "and load resistances, in parallel over the cores, with a progress bar. Writes one CSV row "
+        "and load resistances, in parallel over the cores (a Dask LocalCluster) or on a Dask cluster "
+        "(--scheduler), with a progress bar. Writes one CSV row "
         "per run (case + steady-cycle summary, units in the column names; a failed run has its "
         "error in the 'error' column) and a JSON sidecar. Every finished run is journalled at once "
         "(FILE.csv.partial.jsonl), so Ctrl-C (exit 130) loses only the runs in flight and --resume "
@@ -276,12 +297,7 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--fluid", choices=FLUID_MODELS, default="uvlm", help="fluid model (default uvlm)")
     w.add_argument("--wake", choices=WAKE_MODELS, default="prescribed", help="UVLM wake model")
     _fidelity_option(w, "solver fidelity of every run")
-    w.add_argument(
-        "--workers",
-        type=int,
-        default=None,
-        help=f"worker processes, in [1, {_MAX_WORKERS}] (default: all cores)",
-    )
+    _engine_options(w)
     w.add_argument(
         "--out", type=Path, required=True, metavar="FILE.csv", help=_out_help("output CSV (+ FILE.json)")
     )
@@ -314,12 +330,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="take the runs an interrupted reproduce into the same --out finished (journalled there as "
         "*.partial.jsonl as they end) and run only the rest",
     )
-    rp.add_argument(
-        "--workers",
-        type=int,
-        default=None,
-        help=f"worker processes, in [1, {_MAX_WORKERS}] (default: all cores)",
-    )
+    _engine_options(rp)
 
     m = sub.add_parser(
         "modes",
@@ -501,19 +512,56 @@ def _check_sweep(args: argparse.Namespace) -> TailConfig:
     _check_number("--amplitude", args.amplitude, 0.0, _MAX_AMPLITUDE_DEG, lo_open=True)
     _check_count("--cycles", args.cycles, _SWEEP_AVERAGE_CYCLES, _MAX_CYCLES,
                  note=f" (the summary averages the last {_SWEEP_AVERAGE_CYCLES})")  # fmt: skip
-    if args.workers is not None:
-        _check_count("--workers", args.workers, 1, _MAX_WORKERS)
+    _check_engine(args)
     _check_steps(max(_n_steps(cfg, f, args.cycles, None) for f in args.frequencies_hz),
                  "fewer --cycles or higher frequencies")  # fmt: skip
     _check_out_file("--out", args.out)
+    _connect(args)
     return cfg
 
 
 def _check_reproduce(args: argparse.Namespace) -> TailConfig:
+    _check_engine(args)
+    _check_out_dir("--out", args.out)
+    _connect(args)
+    return TailConfig()
+
+
+def _connect(args: argparse.Namespace) -> None:
+    """The client of --scheduler in ``args.client`` (None without it); the last check (it connects)."""
+    from piezotail_env.cluster import connect
+
+    args.client = None
+    if args.scheduler is not None:
+        try:
+            args.client = connect(args.scheduler)
+        except ValueError as exc:
+            raise ValueError(f"--scheduler: {exc}") from None
+        if not args.client.nthreads():
+            print(f"piezotail: note: the scheduler {args.scheduler} has no worker yet: the runs wait for "
+                  f"'dask worker {args.scheduler}'", file=sys.stderr)  # fmt: skip
+
+
+def _check_engine(args: argparse.Namespace) -> None:
+    """--workers in range and Dask there when it is needed (--workers > 1, --scheduler). The default
+    (all cores) falls back to one worker, with a note, when Dask is missing."""
+    from piezotail_env.cluster import distributed_available
+    from piezotail_env.sweep import default_workers
+
+    args.client = None
     if args.workers is not None:
         _check_count("--workers", args.workers, 1, _MAX_WORKERS)
-    _check_out_dir("--out", args.out)
-    return TailConfig()
+    if args.scheduler is not None:
+        if not distributed_available():
+            raise ValueError(f"--scheduler needs Dask distributed, which is not installed: {EXTRA_HINT}")
+    elif not distributed_available():
+        if args.workers is not None and args.workers > 1:
+            raise ValueError(f"--workers {args.workers} needs Dask distributed, which is not installed: "
+                             f"{EXTRA_HINT} (or --workers 1)")  # fmt: skip
+        if args.workers is None and default_workers() > 1:
+            print(f"piezotail: note: Dask is not installed ({EXTRA_HINT}): running on 1 worker, not the "
+                  f"{default_workers()} cores", file=sys.stderr)  # fmt: skip
+        args.workers = 1
 
 
 def _check_modes(args: argparse.Namespace) -> TailConfig:
@@ -602,7 +650,8 @@ def _run_sweep(args: argparse.Namespace, cfg: TailConfig) -> int:
     ]
     journal = _journal_path(args.out)
     try:
-        rows = run_sweep(cases, base=cfg, workers=args.workers, journal=journal, resume=args.resume)
+        rows = run_sweep(cases, base=cfg, workers=args.workers, journal=journal, resume=args.resume,
+                         client=args.client)  # fmt: skip
     except KeyboardInterrupt:
         print(f"piezotail: interrupted; the finished runs are in {journal}: run the same command with "
               "--resume to do the rest", file=sys.stderr)  # fmt: skip
@@ -625,7 +674,8 @@ def _run_reproduce(args: argparse.Namespace, cfg: TailConfig) -> int:
     from piezotail_env.reproduce import reproduce
 
     try:
-        meta = reproduce(args.out, quick=args.quick, workers=args.workers, resume=args.resume)
+        meta = reproduce(args.out, quick=args.quick, workers=args.workers, resume=args.resume,
+                         client=args.client)  # fmt: skip
     except KeyboardInterrupt:
         print(f"piezotail: interrupted; the finished runs are journalled in {args.out}: run the same "
               "command with --resume to do the rest", file=sys.stderr)  # fmt: skip
@@ -689,6 +739,9 @@ def main(argv: list[str] | None = None) -> int:
     except MemoryError as exc:
         print(f"piezotail: error: out of memory ({_first_line(exc)}); use fewer --cycles", file=sys.stderr)
         return 1
+    finally:
+        if getattr(args, "client", None) is not None:  # --scheduler: the cluster stays, the client goes
+            args.client.close()
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -13,12 +13,14 @@ import csv
 import json
 import math
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
 
+from piezotail_env.cluster import engine, require_distributed, resolve_workers
 from piezotail_env.config import TailConfig
-from piezotail_env.sweep import run_sweep, write_rows
+from piezotail_env.sweep import default_workers, run_sweep, write_rows
 
 __all__ = ["reproduce", "PAPER_REDUCED_FREQUENCIES", "PAPER_RESISTANCES"]
 
@@ -56,17 +58,23 @@ FIG4_RESISTANCE_OHM = 2e4
 
 
 def _wake_figure(
-    cfg: TailConfig, out: Path, cycles: int, workers, progress: bool, plt, save, resume: bool = False
-) -> None:
+    cfg: TailConfig, out: Path, cycles: int, workers, progress: bool, plt, save, resume: bool = False,
+    client=None, timings: dict | None = None,
+) -> None:  # fmt: skip
     """Fig. 4: the wake's ring circulation over the sheet (downstream distance x span), bare vs
     unimorph at k = 2.17 and 3.8, R = 20 kOhm, after ``cycles`` periods (reference fidelity);
-    PNG of four surface plots and a long-format CSV."""
+    PNG of four surface plots and a long-format CSV. The runs' wall time (s) goes to
+    ``timings["fig04_runs"]``."""
     cases = [{"piezo": piezo, "frequency_hz": cfg.frequency_hz(k), "pitch_amplitude_deg": 8.0,
               "load_resistance_ohm": FIG4_RESISTANCE_OHM, "cycles": cycles, "fluid": "uvlm"}
              for k in FIG4_REDUCED_FREQUENCIES for piezo in (False, True)]  # fmt: skip
     journal = out / "fig04.partial.jsonl"
+    t0 = time.perf_counter()
     rows = run_sweep(cases, workers=workers, progress=progress, histories=("time_s",), desc="fig. 4 wakes",
-                     journal=journal, resume=resume)  # fmt: skip
+                     journal=journal, resume=resume, client=client)  # fmt: skip
+    if timings is not None:
+        timings["fig04_runs"] = time.perf_counter() - t0
+        timings["fig04_run_s_sum"] = sum(r.get("wall_s", 0.0) for r in rows)
     fig = plt.figure(figsize=(11, 8))
     table = []
     for i, (case, row) in enumerate(zip(cases, rows, strict=True)):
@@ -99,18 +107,39 @@ def _write_csv(path: Path, header: list[str], rows: list[list]) -> None:
         w.writerows(rows)
 
 
-def reproduce(out: str | Path, quick: bool = False, workers: int | None = None, progress: bool = True,  # noqa: C901 - one block per figure, in the paper's order, read top to bottom
-              fluid: str = "uvlm", resume: bool = False) -> dict:  # fmt: skip
+def reproduce(out: str | Path, quick: bool = False, workers: int | None = None, progress: bool = True,
+              fluid: str = "uvlm", resume: bool = False, client=None) -> dict:  # fmt: skip
     """Run the sweep and write every figure; returns the metadata written to reproduce.json.
 
-    Every finished run is journalled under ``out`` (``sweep.partial.jsonl``, ``fig04.partial.jsonl``)
-    as it ends; with ``resume`` the runs of an interrupted call are taken from there."""
+    The runs go to one engine for the whole call (:func:`piezotail_env.sweep.run_sweep`'s: this
+    process for one worker, a Dask ``LocalCluster`` of ``workers`` processes, or the cluster of
+    ``client``). Every finished run is journalled under ``out`` (``sweep.partial.jsonl``,
+    ``fig04.partial.jsonl``) as it ends; with ``resume`` the runs of an interrupted call are taken
+    from there. ``reproduce.json`` records the wall times (s) of the cluster's start, the runs, and
+    the figures and files written here (``timings_s``)."""
+    t0 = time.perf_counter()
+    n, note = resolve_workers(workers, default_workers())
+    if note and client is None:
+        warnings.warn(note, stacklevel=2)
+    if client is None and n > 1:
+        require_distributed(f"reproduce on {n} workers")
+    with engine(n, client) as c:
+        timings = {"cluster_start": time.perf_counter() - t0}
+        meta = _reproduce(Path(out), quick, n, progress, fluid, resume, c, timings)
+    meta["timings_s"]["total"] = meta["wall_s"] = time.perf_counter() - t0
+    meta["workers"] = n if client is None else len(client.nthreads())
+    (Path(out) / "reproduce.json").write_text(json.dumps(meta, indent=2))
+    return meta
+
+
+def _reproduce(out: Path, quick: bool, workers: int, progress: bool, fluid: str, resume: bool, client,  # noqa: C901 - one block per figure, in the paper's order, read top to bottom
+               timings: dict) -> dict:  # fmt: skip
+    """:func:`reproduce` on an engine that is running (``client`` None: this process)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cfg = TailConfig()
     ks, rs, cycles = _grid(quick)
@@ -124,8 +153,12 @@ def reproduce(out: str | Path, quick: bool = False, workers: int | None = None, 
                  for c in cases]  # fmt: skip
     rows = run_sweep(sim_cases, workers=workers, progress=progress,
                      histories=hist_keys if fluid != "none" else hist_keys[:2] + ("voltage_v",),
-                     desc="reproduce", journal=out / "sweep.partial.jsonl", resume=resume)  # fmt: skip
+                     desc="reproduce", journal=out / "sweep.partial.jsonl", resume=resume,
+                     client=client)  # fmt: skip
     wall = time.perf_counter() - t0
+    timings["sweep_runs"] = wall
+    timings["sweep_run_s_sum"] = sum(r.get("wall_s", 0.0) for r in rows)
+    t_files = time.perf_counter()
     for c, r in zip(cases, rows, strict=True):
         r["case"]["reduced_frequency_nominal"] = c["reduced_frequency_nominal"]
         r["case"]["is_r_opt"] = c["is_r_opt"]
@@ -308,7 +341,7 @@ def reproduce(out: str | Path, quick: bool = False, workers: int | None = None, 
 
     # ---- fig. 4: wake circulation of the bare and the unimorph tail at k = 2.17 and 3.8 (R = 2e4)
     if fluid != "none":
-        _wake_figure(cfg, out, 4 if quick else 8, workers, progress, plt, save, resume)
+        _wake_figure(cfg, out, 4 if quick else 8, workers, progress, plt, save, resume, client, timings)
 
     # ---- Table 2: harvested power at 2 Hz and 6.7 Hz
     t2 = []
@@ -326,8 +359,7 @@ def reproduce(out: str | Path, quick: bool = False, workers: int | None = None, 
                ["frequency_hz", "reduced_frequency", "best_load_resistance_ohm", "best_mean_power_uw",
                 "power_at_eq30_r_opt_uw"], t2)  # fmt: skip
 
-    meta = {"config": cfg.to_dict(), "reduced_frequencies": list(ks), "resistances_ohm": list(rs),
+    timings["figures_and_files"] = time.perf_counter() - t_files - timings.get("fig04_runs", 0.0)
+    return {"config": cfg.to_dict(), "reduced_frequencies": list(ks), "resistances_ohm": list(rs),
             "cycles": cycles, "fluid": fluid, "runs": len(rows), "failed": len(rows) - len(ok),
-            "wall_s": time.perf_counter() - t0, "figures": figs, "quick": quick}  # fmt: skip
-    (out / "reproduce.json").write_text(json.dumps(meta, indent=2))
-    return meta
+            "figures": figs, "quick": quick, "timings_s": timings}  # fmt: skip

@@ -1,10 +1,10 @@
-"""Parameter sweeps of :func:`piezotail_env.simulate`, in parallel over the available cores.
+"""Parameter sweeps of :func:`piezotail_env.simulate`, in parallel over the cores or a Dask cluster.
 
 Each case is a plain dict of ``simulate`` arguments plus the tail variant (``piezo``); a sweep
 returns one row per case: the case, its ``summary()`` and, on request, a few time histories.
 Rows are written to CSV (units in the column names) with a JSON sidecar (configuration, version,
-run time). Workers are separate processes (numba caches its compiled kernels on disk, so a worker
-compiles nothing).
+run time). Workers are the processes of a Dask cluster (:mod:`piezotail_env.cluster`; numba caches
+its compiled kernels on disk, so a worker compiles nothing); one worker runs in this process.
 """
 
 from __future__ import annotations
@@ -14,15 +14,23 @@ import json
 import math
 import os
 import time
+import warnings
 from collections.abc import Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from piezotail_env.cluster import (
+    DEFAULT_RETRIES,
+    check_retries,
+    engine,
+    require_distributed,
+    resolve_workers,
+    run_tasks,
+)
 from piezotail_env.config import TailConfig
+from piezotail_env.journal import append_row, jsonable, open_journal, read_rows
 
 __all__ = ["Case", "check_case", "read_journal", "run_case", "run_sweep", "write_rows", "default_workers"]
 
@@ -88,76 +96,43 @@ def run_case(case: Case, base: TailConfig | None = None, histories: Sequence[str
     return out
 
 
-def _worker_init() -> None:  # pragma: no cover - runs in the workers
-    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
-
 def _key(case: Case) -> str:
-    return json.dumps(case, sort_keys=True, default=_jsonable)
+    return json.dumps(case, sort_keys=True, default=jsonable)
 
 
-def _jsonable(x):
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    if isinstance(x, np.bool_):
-        return bool(x)
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+def _header(base: TailConfig) -> dict:
+    return {"base_config": base.to_dict()}
 
 
 def read_journal(path: str | Path, base: TailConfig) -> dict[str, dict]:
     """The finished rows of a sweep journal (:func:`run_sweep`'s ``journal``), by case; refuses a
     journal written for another base configuration. A torn last line (a crash mid-write) is skipped."""
-    path = Path(path)
-    done: dict[str, dict] = {}
-    if not path.exists():
-        return done
-    with path.open() as fh:
-        for n, line in enumerate(fh):
-            try:
-                rec = json.loads(line)
-            except json.JSONDecodeError:
-                continue  # the line a crash cut short
-            if n == 0 and "base_config" in rec:
-                if rec["base_config"] != json.loads(json.dumps(base.to_dict(), default=_jsonable)):
-                    raise ValueError(f"the journal {str(path)!r} was written for another tail configuration")
-                continue
-            if "case" in rec:
-                done[_key(rec["case"])] = rec
-    return done
+    return read_rows(path, _header(base), lambda rec: _key(rec["case"]) if "case" in rec else None,
+                     "tail configuration")  # fmt: skip
 
 
-def _open_journal(path: Path, base: TailConfig, resume: bool, cases: list[Case], rows: list) -> Any:
-    """Fill ``rows`` from the journal when resuming; the journal opened for appending (a new one
-    starts with the base configuration)."""
-    done = read_journal(path, base) if resume else {}
-    for i, c in enumerate(cases):
-        rows[i] = done.get(_key(c))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fresh = not (resume and path.exists())
-    fh = path.open("w" if fresh else "a")
-    if fresh:
-        fh.write(json.dumps({"base_config": base.to_dict()}, default=_jsonable) + "\n")
-    return fh
+def _error_row(case: Case, exc: BaseException) -> dict:
+    return {"case": dict(case), "error": f"{type(exc).__name__}: {exc}"}
 
 
-def _execute(todo: list[int], cases: list[Case], base: TailConfig, histories, workers: int, store) -> None:
-    """Run the cases ``todo`` (serially or on a forkserver pool), handing each result to ``store``."""
-    if workers == 1 or len(todo) <= 1:
-        for i in todo:
-            store(i, lambda c=cases[i]: run_case(c, base, histories))
-        return
-    ctx = get_context("forkserver")
-    ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
+def _case_task(case: Case, base: TailConfig, histories: tuple[str, ...]) -> dict:
+    """One case on a Dask worker: its row, or its error row for an error another try cannot cure (a
+    bad argument, a solver failure); any other error is raised, so that Dask tries again."""
+    from piezotail_env.solvers.base import SolverError
+
     try:
-        futs = {ex.submit(run_case, cases[i], base, tuple(histories)): i for i in todo}
-        for fut in as_completed(futs):
-            store(futs[fut], fut.result)
-    finally:  # on an interrupt: drop the queued runs, do not wait for the ones in flight
-        ex.shutdown(wait=False, cancel_futures=True)
+        return run_case(case, base, histories)
+    except (ValueError, SolverError, ArithmeticError) as exc:
+        return _error_row(case, exc)
+
+
+def _workers(workers: int | None, client: Any) -> int:
+    """The worker count of a local run (see :func:`piezotail_env.cluster.resolve_workers`), warning
+    when all cores were meant but Dask is missing."""
+    n, note = resolve_workers(workers, default_workers())
+    if note and client is None:
+        warnings.warn(note, stacklevel=3)
+    return n
 
 
 def run_sweep(
@@ -169,23 +144,41 @@ def run_sweep(
     desc: str = "sweep",
     journal: str | Path | None = None,
     resume: bool = False,
+    client: Any = None,
+    retries: int = DEFAULT_RETRIES,
 ) -> list[dict]:
-    """Run every case (in parallel when ``workers > 1``); rows come back in the cases' order.
+    """Run every case; rows come back in the cases' order.
+
+    One worker runs the cases here, in order (no Dask needed). More workers (default: the cores,
+    :func:`default_workers`; one when Dask is missing, with a warning) run them on a new Dask
+    ``LocalCluster`` of that many processes, and ``client`` (a :class:`distributed.Client`) on an
+    existing cluster, ``workers`` then ignored (see :mod:`piezotail_env.cluster`; a case that raised
+    an error another try may cure is tried ``retries`` more times, one whose worker died is run
+    again elsewhere).
 
     A case that fails (bad argument, solver failure) gives a row with ``"error"`` instead of a
     summary; the sweep goes on. With ``journal`` (a path) every row is appended to it as a JSON
-    line (flushed and fsynced) the moment it finishes, so an interrupt or a crash loses only the runs
-    in flight; with ``resume`` the rows already in the journal are taken from it instead of run
-    again (:func:`read_journal`).
+    line (flushed and fsynced) the moment it finishes, so an interrupt, a killed worker or a crash
+    loses only the runs in flight; with ``resume`` the rows already in the journal are taken from it
+    instead of run again (:func:`read_journal`).
+
+    :raises ValueError: for an unknown case key, ``workers`` < 1 or ``retries`` outside [0, 100].
+    :raises piezotail_env.cluster.MissingExtraError: when more than one worker is asked for and Dask
+        is not installed.
     """
     cases = list(cases)
     for c in cases:  # before any work: a bad key must not cost a sweep
         check_case(c)
+    check_retries(retries)
     base = base or TailConfig()
-    workers = default_workers() if workers is None else max(1, int(workers))
-    rows: list[dict | None] = [None] * len(cases)
-    fh = None if journal is None else _open_journal(Path(journal), base, resume, cases, rows)
+    workers = _workers(workers, client)
+    done = read_journal(journal, base) if journal is not None and resume else {}
+    rows: list[dict | None] = [done.get(_key(c)) for c in cases]
     todo = [i for i, r in enumerate(rows) if r is None]
+    parallel = client is not None or (workers > 1 and len(todo) > 1)
+    if parallel and client is None:  # before the journal is touched
+        require_distributed(f"a sweep on {workers} workers")
+    fh = None if journal is None else open_journal(journal, _header(base), resume)
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -196,16 +189,20 @@ def run_sweep(
         try:
             rows[i] = fn()
         except Exception as exc:  # noqa: BLE001 - one failed case must not lose the sweep
-            rows[i] = {"case": cases[i], "error": f"{type(exc).__name__}: {exc}"}
+            rows[i] = _error_row(cases[i], exc)
         if fh is not None:
-            fh.write(json.dumps(rows[i], default=_jsonable) + "\n")
-            fh.flush()
-            os.fsync(fh.fileno())
+            append_row(fh, rows[i])  # type: ignore[arg-type]
         if bar is not None:
             bar.update(1)
 
     try:
-        _execute(todo, cases, base, histories, workers, _store)
+        if not parallel:  # here, in order: no Dask
+            for i in todo:
+                _store(i, lambda c=cases[i]: run_case(c, base, histories))
+        else:
+            with engine(workers, client) as c:
+                tasks = {i: (cases[i], base, tuple(histories)) for i in todo}
+                run_tasks(c, _case_task, tasks, _store, retries=retries, name="run_case")
     finally:
         if bar is not None:
             bar.close()

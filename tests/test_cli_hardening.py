@@ -111,7 +111,7 @@ def test_reproduce_out_that_cannot_be_a_directory_is_refused(tmp_path):
 def test_reproduce_reports_when_every_run_failed(tmp_path, monkeypatch, capsys):
     import piezotail_env.reproduce
 
-    def fake(out, quick=False, workers=None, resume=False):
+    def fake(out, quick=False, workers=None, resume=False, client=None):
         return {"figures": {}, "wall_s": 0.0, "runs": 3, "failed": 3}
 
     monkeypatch.setattr(piezotail_env.reproduce, "reproduce", fake)
