@@ -59,7 +59,8 @@ def test_two_processes_split_the_seeds_and_never_run_one_twice(tmp_path):
     trials = slot_trials(load(tmp_path, "seeds-tradeoff"))
     assert sorted(t.params["seed"] for t in trials) == [0, 1, 2, 3]  # each seed once: no duplicate
     assert all(t.state.name == "COMPLETE" and t.value is not None for t in trials)
-    assert len({t.user_attrs["worker"] for t in trials}) == 2  # both processes trained some
+    # which process claims how many slots is a race (one may take all four when the other starts
+    # late on a loaded machine); what must hold is that every slot ran exactly once
     for t in trials:
         cfg = json.loads((Path(t.user_attrs["run_dir"]) / "run_config.json").read_text())
         assert cfg["seed"] == t.params["seed"] and cfg["status"] == "finished" and len(cfg["sessions"]) == 1

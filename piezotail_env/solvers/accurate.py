@@ -219,7 +219,7 @@ class AccurateSolver:
         dt = float(dt)
         if not (math.isfinite(dt) and dt >= self.min_time_step * (1.0 - 1e-12)):
             raise ValueError(f"dt must be >= min_time_step = {self.min_time_step:g} s, got {dt!r}")
-        if abs(dt - self.dt) > 1e-12 * self.dt:  # a round-off change of the step rebuilds nothing
+        if dt != self.dt:  # every change, round-off included: the run is a function of its steps
             self._configure(dt, self.load_resistance_ohm)
         if self.step_index == 0:  # no step since the reset: the BDF2 history starts at this step
             self._dt_prev = self.dt
