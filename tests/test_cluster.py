@@ -20,6 +20,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 distributed = pytest.importorskip("distributed")
@@ -192,11 +193,30 @@ def test_a_worker_killed_mid_sweep_is_replaced_and_the_rows_are_the_same(tmp_pat
     client.wait_for_workers(2, timeout=60)  # the nanny started a new worker
 
 
+def _same_rows(a, b, rtol=1e-12):
+    """Grid rows equal: the commands and counts exactly, the scores to round-off. Another process
+    (a Dask worker, its BLAS on one thread) sums the same coupled steps in another order; measured
+    up to 3e-15 relative on a clean clone (the in-vacuo sweeps above are bitwise)."""
+    assert len(a) == len(b)
+    for ra, rb in zip(a, b, strict=True):
+        assert ra.keys() == rb.keys()
+        for k in ra:
+            if isinstance(ra[k], float) and k not in (
+                "pitch_amplitude_deg",
+                "frequency_hz",
+                "load_resistance_ohm",
+            ):
+                assert ra[k] == pytest.approx(rb[k], rel=rtol, abs=1e-300), k
+            else:
+                assert ra[k] == rb[k], k
+
+
 def test_grid_search_on_the_cluster_equals_the_serial_one_and_resumes(tmp_path, local_cluster, monkeypatch):
     make = functools.partial(make_env, env_kwargs=parse_kv_pairs(TINY_ENV), max_episode_steps=8)
     serial = grid_search(make, *GRID, episodes=2, seed=7, max_steps=3)
     dist = grid_search(make, *GRID, episodes=2, seed=7, max_steps=3, client=local_cluster)
-    assert dist.rows == serial.rows and dist.best.command == serial.best.command
+    _same_rows(dist.rows, serial.rows)
+    assert dist.best.command == serial.best.command
     # a journal of the first two commands (as an interrupted search leaves it), then --resume
     journal = tmp_path / "grid.partial.jsonl"
     grid_search(make, GRID[0][:1], GRID[1], GRID[2], episodes=2, seed=7, max_steps=3, journal=journal)
@@ -207,7 +227,7 @@ def test_grid_search_on_the_cluster_equals_the_serial_one_and_resumes(tmp_path, 
     monkeypatch.setattr(bl, "score_command", lambda env, c, *a: scored.append(c) or real(env, c, *a))
     resumed = grid_search(make, *GRID, episodes=2, seed=7, max_steps=3, journal=journal, resume=True)
     assert scored == [(10.0, 12.5, 1e3), (10.0, 12.5, 3e4)]  # only the two not in the journal
-    assert resumed.rows == serial.rows
+    _same_rows(resumed.rows, serial.rows)
     with pytest.raises(ValueError, match="another grid search"):
         grid_search(make, *GRID, episodes=1, seed=7, max_steps=3, journal=journal, resume=True)
 
@@ -220,8 +240,11 @@ def test_evaluate_grid_search_on_a_scheduler(tmp_path, local_cluster):
     assert ev.main([*common, "--out", str(tmp_path / "a"), "--workers", "1"]) == 0
     address = local_cluster.scheduler.address
     assert ev.main([*common, "--out", str(tmp_path / "b"), "--scheduler", address]) == 0
-    a, b = ((tmp_path / x / "grid.csv").read_text() for x in "ab")
-    assert a == b and len(a.splitlines()) == 5
+    a, b = ((tmp_path / x / "grid.csv").read_text().splitlines() for x in "ab")
+    assert len(a) == len(b) == 5 and a[0] == b[0]  # the header
+    for ra, rb in zip(a[1:], b[1:], strict=True):  # every value equal to round-off (see _same_rows)
+        np.testing.assert_allclose([float(x) for x in ra.split(",")], [float(x) for x in rb.split(",")],
+                                   rtol=1e-12)  # fmt: skip
     assert not (tmp_path / "b" / ev.GRID_JOURNAL).exists()
 
 
