@@ -198,6 +198,6 @@ def test_the_reference_has_no_spurious_mode_at_that_step():
     """The mode is the accurate fidelity's (its one lattice per step): the reference runs the same
     16 periods steadily (cycle-mean thrust 0.0852 N, periodic to 1e-4 over the last 8 periods)."""
     res = _spurious_mode_case("reference", 16)
-    means = res.thrust.reshape(16, -1).mean(axis=1)
+    means = res.thrust[1:].reshape(16, -1).mean(axis=1)  # row 0 is the level at rest
     assert means[-1] == pytest.approx(0.0852, rel=2e-3)
     assert np.ptp(means[8:]) < 1e-4 * abs(means[-1])
