@@ -103,16 +103,19 @@ class AtomicCheckpointCallback(BaseCallback):
     :param save_path: the folder.
     :param name_prefix: the file names' prefix.
     :param verbose: SB3 verbosity.
+    :param replay_buffer: also commit an off-policy model's replay buffer
+        (``<name_prefix>_replay_buffer_<N>_steps.pkl``), so that a resumed run learns on from it.
     """
 
     def __init__(self, save_freq: int, save_path: str | os.PathLike, name_prefix: str = "ppo",
-                 verbose: int = 0) -> None:  # fmt: skip
+                 verbose: int = 0, replay_buffer: bool = False) -> None:  # fmt: skip
         super().__init__(verbose)
         if isinstance(save_freq, bool) or not isinstance(save_freq, int) or save_freq < 1:
             raise ValueError(f"save_freq must be an integer >= 1, got {save_freq!r}")
         self.save_freq = save_freq
         self.save_path = Path(save_path)
         self.name_prefix = name_prefix
+        self.replay_buffer = bool(replay_buffer)
 
     def _on_step(self) -> bool:
         if self.n_calls % self.save_freq == 0:
@@ -123,7 +126,9 @@ class AtomicCheckpointCallback(BaseCallback):
             ckpt = commit_checkpoint(self.save_path, self.model, vec_normalize,
                                      model_name=f"{self.name_prefix}_{n}_steps.zip",
                                      stats_name=f"{self.name_prefix}_vecnormalize_{n}_steps.pkl",
-                                     manifest_name=f"{self.name_prefix}_{n}_steps.json")  # fmt: skip
+                                     manifest_name=f"{self.name_prefix}_{n}_steps.json",
+                                     replay_name=f"{self.name_prefix}_replay_buffer_{n}_steps.pkl"
+                                     if self.replay_buffer else None)  # fmt: skip
             if self.verbose >= 2:
                 print(f"Saving model checkpoint to {ckpt.model}")
         return True

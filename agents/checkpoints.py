@@ -6,10 +6,12 @@ A run folder (``train.py --out DIR``) holds::
     run_config.json            task, env id and kwargs, hyperparameters, seeds, sessions, versions
     model.zip                  the latest model (end of training, Ctrl-C / SIGTERM, or a crash)
     vecnormalize.pkl           its VecNormalize statistics
-    checkpoint.json            the manifest that commits the two together (see below)
+    replay_buffer.pkl          SAC / TD3 only: the replay buffer, so that --resume goes on learning from it
+    checkpoint.json            the manifest that commits them together (see below)
     best/best_model.zip        the best model of the periodic evaluations ...
     best/vecnormalize.pkl      ... and the statistics it was evaluated with (best/checkpoint.json)
-    checkpoints/ppo_<N>_steps.zip, checkpoints/ppo_vecnormalize_<N>_steps.pkl, checkpoints/ppo_<N>_steps.json
+    checkpoints/<algo>_<N>_steps.zip, <algo>_vecnormalize_<N>_steps.pkl, [<algo>_replay_buffer_<N>_steps.pkl,]
+                               <algo>_<N>_steps.json (algo: ppo, sac or td3)
     logs/run_<k>/              one folder per training session (k = 0, 1, ... on resume):
                                progress.csv (SB3 logger), monitor/<rank>.monitor.csv, eval/evaluations.npz
 
@@ -68,6 +70,7 @@ RUN_CONFIG = "run_config.json"
 MODEL = "model.zip"
 BEST_MODEL = "best_model.zip"
 VEC_NORMALIZE = "vecnormalize.pkl"
+REPLAY_BUFFER = "replay_buffer.pkl"
 MANIFEST = "checkpoint.json"
 #: Folder (inside the folder of a checkpoint) holding the committed files under unique names.
 DATA_DIR = ".checkpoint-data"
@@ -77,6 +80,7 @@ CHECKPOINT_FORMAT = 1
 _FORMAT_TAG = "piezotail-checkpoint/1"
 _CHECKPOINT = re.compile(r"^(?P<prefix>.+)_(?P<steps>\d+)_steps\.zip$")
 _CHECKPOINT_JSON = re.compile(r"^(?P<prefix>.+)_(?P<steps>\d+)_steps\.json$")
+_CHECKPOINT_PKL = re.compile(r"^.+_(vecnormalize|replay_buffer)_\d+_steps\.pkl$")
 
 #: Test seam: called with the phase of a commit that just completed ("model", "vec_normalize",
 #: "manifest", "alias:<name>"), e.g. to simulate a crash there.
@@ -110,6 +114,7 @@ class Checkpoint:
     :param num_timesteps: the step count the manifest records (None without a manifest).
     :param manifest: the manifest, or None for a folder written before manifests (unverified).
     :param run_dir: the run folder holding ``run_config.json``, or None.
+    :param replay_buffer: the committed replay buffer of an off-policy model, or None (none saved).
     """
 
     model: Path
@@ -117,6 +122,7 @@ class Checkpoint:
     num_timesteps: int | None
     manifest: Path | None
     run_dir: Path | None = None
+    replay_buffer: Path | None = None
 
 
 # ---------------------------------------------------------------------------- locating
@@ -264,6 +270,7 @@ def commit_checkpoint(
     model_name: str = MODEL,
     stats_name: str = VEC_NORMALIZE,
     manifest_name: str = MANIFEST,
+    replay_name: str | None = None,
 ) -> Checkpoint:
     """Save ``model`` and its VecNormalize statistics in ``folder`` as one atomic commit (see the module
     docstring), with SIGINT / SIGTERM deferred until it is done.
@@ -274,6 +281,8 @@ def commit_checkpoint(
     :param model_name: the familiar name of the model zip.
     :param stats_name: the familiar name of the statistics.
     :param manifest_name: the manifest's name.
+    :param replay_name: the familiar name of the replay buffer of an off-policy model, committed with
+        the other two (None: not saved).
     :return: the committed checkpoint (its familiar names).
     """
     from agents import stopping
@@ -285,8 +294,12 @@ def commit_checkpoint(
         data_dir.mkdir(parents=True, exist_ok=True)
         token = f"{steps}-{_unique()}"
         entries: dict[str, dict[str, Any]] = {}
-        writers = (("model", model_name, model.save),
-                   ("vec_normalize", stats_name, lambda fh: pickle.dump(vec_normalize, fh)))  # fmt: skip
+        writers: list[tuple[str, str, Callable[[IO[bytes]], Any]]] = [
+            ("model", model_name, model.save),
+            ("vec_normalize", stats_name, lambda fh: pickle.dump(vec_normalize, fh)),
+        ]
+        if replay_name is not None:
+            writers.append(("replay_buffer", replay_name, model.save_replay_buffer))
         try:
             for key, name, write in writers:
                 data = data_dir / f"{name}.{token}"
@@ -315,8 +328,9 @@ def commit_checkpoint(
                     old.unlink(missing_ok=True)
             for tmp in folder.glob(f".{glob_escape(entry['name'])}.*.tmp"):
                 tmp.unlink(missing_ok=True)
+    replay = None if replay_name is None else folder / replay_name
     return Checkpoint(folder / model_name, folder / stats_name, steps, folder / manifest_name,
-                      find_run_dir(folder))  # fmt: skip
+                      find_run_dir(folder), replay)  # fmt: skip
 
 
 def glob_escape(name: str) -> str:
@@ -331,7 +345,7 @@ def clear_checkpoints(run_dir: str | Path) -> None:
     :param run_dir: the run folder.
     """
     run_dir = Path(run_dir)
-    for folder, names in ((run_dir, (MODEL, VEC_NORMALIZE, MANIFEST)),
+    for folder, names in ((run_dir, (MODEL, VEC_NORMALIZE, REPLAY_BUFFER, MANIFEST)),
                           (run_dir / "best", (BEST_MODEL, VEC_NORMALIZE, MANIFEST))):  # fmt: skip
         for name in names:
             (folder / name).unlink(missing_ok=True)
@@ -340,7 +354,7 @@ def clear_checkpoints(run_dir: str | Path) -> None:
     if ckpts.is_dir():
         for p in ckpts.iterdir():
             if p.is_file() and (_CHECKPOINT.match(p.name) or _CHECKPOINT_JSON.match(p.name)
-                                or re.match(r"^.+_vecnormalize_\d+_steps\.pkl$", p.name)):  # fmt: skip
+                                or _CHECKPOINT_PKL.match(p.name)):  # fmt: skip
                 p.unlink(missing_ok=True)
         shutil.rmtree(ckpts / DATA_DIR, ignore_errors=True)
 
@@ -401,7 +415,11 @@ def verify_checkpoint(files: ModelFiles, require_manifest: bool | None = None) -
             )
         return Checkpoint(files.model, files.vec_normalize, None, None, files.run_dir)
     chosen: dict[str, Path] = {}
-    for key, given in (("model", files.model), ("vec_normalize", files.vec_normalize)):
+    pairs = [("model", files.model), ("vec_normalize", files.vec_normalize)]
+    replay = data.get("replay_buffer")
+    if isinstance(replay, dict) and all(k in replay for k in ("name", "data", "size", "sha256")):
+        pairs.append(("replay_buffer", manifest.parent / replay["name"]))
+    for key, given in pairs:
         entry = data[key]
         folder = manifest.parent
         candidates = [given, folder / entry["name"], folder / entry["data"]]
@@ -418,7 +436,7 @@ def verify_checkpoint(files: ModelFiles, require_manifest: bool | None = None) -
                 "statistics would not match; use another checkpoint (e.g. one in checkpoints/)"
             )
     return Checkpoint(chosen["model"], chosen["vec_normalize"], int(data.get("num_timesteps", -1)), manifest,
-                      files.run_dir)  # fmt: skip
+                      files.run_dir, chosen.get("replay_buffer"))  # fmt: skip
 
 
 def resolve_checkpoint(path: str | Path) -> Checkpoint:
@@ -454,27 +472,39 @@ def load_run_config(run_dir: str | Path | None) -> dict[str, Any]:
     return cfg
 
 
-def load_model(path: str | Path, env=None, device: str = "cpu", **kwargs):
-    """Load a PPO model zip (this unpickles it: trusted files only).
+def load_model(path: str | Path, env=None, device: str = "cpu", algo: str | None = None, **kwargs):
+    """Load an SB3 model zip of any algorithm of :data:`agents.algorithms.ALGORITHMS` (this unpickles
+    it: trusted files only).
 
     :param path: the ``.zip`` file.
     :param env: the (VecNormalize-wrapped) env to attach, or None.
     :param device: torch device.
-    :param kwargs: attributes to change when loading (SB3's ``PPO.load`` keyword arguments).
+    :param algo: the algorithm that wrote it; None reads it from the zip
+        (:func:`agents.algorithms.detect_algorithm`).
+    :param kwargs: attributes to change when loading (SB3's ``load`` keyword arguments).
     :return: the model.
     :raises FileNotFoundError: when the file does not exist.
-    :raises ValueError: when it is not a loadable SB3 PPO zip, naming the path.
+    :raises ValueError: when it is not a loadable SB3 zip of a known algorithm, naming the path.
     """
-    from stable_baselines3 import PPO
+    from agents.algorithms import ALGORITHMS, algorithm_class, detect_algorithm
 
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"model file {p} does not exist")
+    found = detect_algorithm(p)
+    if algo is None:
+        algo = found
+        if algo is None:
+            raise ValueError(f"cannot load the SB3 model {p}: it is not an SB3 model zip of "
+                             f"{'/'.join(ALGORITHMS)} (no readable 'data' entry naming one). "
+                             "Is it a complete .zip written by train.py?")  # fmt: skip
+    elif found is not None and found != algo:
+        raise ValueError(f"{p} holds a {found.upper()} model, not {algo.upper()}")
     try:
-        return PPO.load(str(p), env=env, device=device, **kwargs)
+        return algorithm_class(algo).load(str(p), env=env, device=device, **kwargs)
     except Exception as exc:  # a corrupt zip raises any of BadZipFile, KeyError, pickle/torch errors, ...
         raise ValueError(f"cannot load the SB3 model {p}: {type(exc).__name__}: {exc}. "
-                         "Is it a complete PPO .zip written by train.py?") from exc  # fmt: skip
+                         f"Is it a complete {algo.upper()} .zip written by train.py?") from exc  # fmt: skip
 
 
 def load_vec_normalize(path: str | Path, venv):

@@ -52,6 +52,7 @@ from agents.cli_utils import (
 )
 from agents.envs import DEFAULT_ENV_ID, make_env
 from agents.rollout import STEP_KEYS, Episode, run_episode, summarize_episode
+from agents.rules import rule_for
 from piezotail_env.cluster import EXTRA_HINT
 from piezotail_env.tasks import TASKS
 
@@ -366,9 +367,9 @@ def build_parser() -> argparse.ArgumentParser:
     """The command line of ``python -m agents.evaluate``."""
     p = OneLineArgumentParser(
         prog=PROG,
-        description="Evaluate a trained PPO policy (a run folder from train.py, its best/ folder or a "
-        "checkpoint .zip) or a baseline over N seeded episodes; print a table and write CSV, JSON and plots "
-        "to --out.",
+        description="Evaluate a trained policy (PPO, SAC or TD3: a run folder from train.py, its best/ "
+        "folder or a checkpoint .zip) or a baseline over N seeded episodes; print a table and write CSV, "
+        "JSON and plots to --out.",
         epilog="Examples: python -m agents.evaluate runs/t0 --episodes 10 --seed 100 --out runs/t0/eval  |  "
         "python -m agents.evaluate runs/t0 --baseline constant --out runs/t0/eval_constant (the run's env "
         "settings, the best constant command of a grid). Bad arguments exit with status 2 and one line on "
@@ -407,10 +408,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--baseline",
-        choices=("random", "constant"),
+        choices=("random", "constant", "rule"),
         default=None,
-        help="evaluate a baseline instead of MODEL_DIR: 'random' (seeded uniform actions) or "
-        "'constant' (--command, else the best command of the grid search)",
+        help="evaluate a baseline instead of MODEL_DIR: 'random' (seeded uniform actions), "
+        "'constant' (--command, else the best command of the grid search) or 'rule' (the task's "
+        "hand-written feedback rule, agents/rules.py)",
     )
     p.add_argument(
         "--command",
@@ -504,7 +506,11 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="episode length in env steps (default: the run's, else the registration's 64)",
     )
-    p.add_argument("--stochastic", action="store_true", help="sample PPO actions instead of the mode")
+    p.add_argument(
+        "--stochastic",
+        action="store_true",
+        help="sample the policy's actions instead of its deterministic action",
+    )
     p.add_argument(
         "--video",
         type=Path,
@@ -532,7 +538,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.model is None and args.baseline is None:
-        parser.error("give MODEL_DIR (a trained run) or --baseline random|constant")
+        parser.error("give MODEL_DIR (a trained run) or --baseline random|constant|rule")
     if args.command is not None and (args.baseline != "constant" or len(args.command) != 3):
         parser.error("--command needs --baseline constant and three numbers THETA0_DEG,F_HZ,R_OHM")
     grid_options = [o for o, v in (("--workers", args.workers), ("--scheduler", args.scheduler),
@@ -715,6 +721,9 @@ def _run(args: argparse.Namespace) -> int:  # noqa: C901 - checks first, then th
         # ---- the evaluation
         if args.baseline == "random":
             policy, name = RandomPolicy(int(np.prod(env.action_space.shape)), seed=args.seed), "random"
+        elif args.baseline == "rule":
+            policy = rule_for(env)
+            name = f"rule {type(policy).__name__}"
         elif args.baseline == "constant":
             if args.command is not None:
                 policy = ConstantPolicy.from_command(env, *args.command)
@@ -729,7 +738,7 @@ def _run(args: argparse.Namespace) -> int:  # noqa: C901 - checks first, then th
                 policy = load_policy(args.model, env, deterministic=not args.stochastic, device=args.device)
             except (ValueError, FileNotFoundError) as exc:
                 raise ValueError(f"MODEL_DIR: {exc}") from None
-            name = f"PPO {ckpt.model}"
+            name = f"{type(policy.model).__name__} {ckpt.model}"
         episodes = evaluate(env, policy, args.episodes, args.seed)
     finally:
         env.close()

@@ -5,6 +5,7 @@ Each rule reads only what the agent observes and states its physics in its docst
 it uses come from the accurate fidelity's steady landscape (docs/tasks.md,
 ``benchmarks/tag_landscape.py``), not from tuning on episodes.
 
+* :class:`PriceRule` (``tradeoff``): a gait chosen by the observed harvest price.
 * :class:`TrackingRule` (``thrust_tracking``): integral control of the thrust on the observed demand.
 * :class:`TagRule` (``tag``): a gait chosen by the state of charge.
 * :func:`rule_for`: the rule of a task by name.
@@ -14,11 +15,43 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["RULES", "TagRule", "TrackingRule", "rule_for"]
+__all__ = ["RULES", "PriceRule", "TagRule", "TrackingRule", "rule_for"]
 
 #: Observation indices the rules read (the env docstring's table).
 _OBS_THRUST = 5
 _OBS_TASK = 12
+
+
+class PriceRule:
+    """A gait by the observed harvest price lambda (``tradeoff``).
+
+    The best steady gait of T/T_ref + lambda P_h/P_h_ref - 0.2 P_in/P_ref on the accurate fidelity's
+    landscape (docs/tasks.md) is 10 deg, 4 Hz up to lambda = 0.015 (the efficient swim, 1.1 mW);
+    above it 13 Hz, where the harvest grows with the amplitude (15 mW at 6 deg to 51 mW at 12 deg),
+    with the best amplitude stepping 6 -> 8 -> 10 -> 12 deg at lambda = 0.07, 0.16, 0.24. The rule
+    follows the line through the middles of those steps, theta_0 = 6 deg + 25 deg (lambda - 0.04),
+    within [6, 12] deg, at R = R_opt(f). Observation 12 (lambda).
+
+    :param env: the PiezoTail-v0 env (wrapped or not) whose action map the rule uses.
+    """
+
+    #: the price below which the efficient swim beats harvesting at 13 Hz
+    SWIM_BELOW = 0.015
+
+    def __init__(self, env) -> None:
+        self.env = env.unwrapped
+
+    def reset(self, seed: int) -> None:
+        """Nothing to reset (the rule has no state of its own)."""
+
+    def predict(self, obs: np.ndarray) -> np.ndarray:
+        """The action for the next step (float32)."""
+        price = float(obs[_OBS_TASK])
+        if price < self.SWIM_BELOW:
+            amp, f = 10.0, 4.0
+        else:
+            amp, f = min(12.0, max(6.0, 6.0 + 25.0 * (price - 0.04))), 13.0
+        return self.env.command_to_action(amp, f, self.env.base_config.optimal_resistance_ohm(f))
 
 
 class TrackingRule:
@@ -86,8 +119,8 @@ class TagRule:
         return self.env.command_to_action(amp, f, self.env.base_config.optimal_resistance_ohm(f))
 
 
-#: The rule of each task that has one (``tradeoff`` has none: its best policy is a constant).
-RULES = {"thrust_tracking": TrackingRule, "tag": TagRule}
+#: The rule of each task.
+RULES = {"tradeoff": PriceRule, "thrust_tracking": TrackingRule, "tag": TagRule}
 
 
 def rule_for(env):

@@ -1,6 +1,7 @@
-"""Train PPO on PiezoTail-v0 (``python train.py ...`` or ``python -m agents.train ...``).
+"""Train PPO, SAC or TD3 on PiezoTail-v0 (``python train.py ...`` or ``python -m agents.train ...``).
 
-A thin layer over Stable-Baselines3: SB3's ``PPO("MlpPolicy")`` on a ``SubprocVecEnv`` (one
+A thin layer over Stable-Baselines3: SB3's ``PPO``, ``SAC`` or ``TD3`` (``--algo``; ``"MlpPolicy"``) on a
+``SubprocVecEnv`` (one
 numba/torch thread per worker) wrapped in ``VecNormalize``, with ``EvalCallback``, periodic checkpoints
 (with the normalisation statistics), SB3's CSV logger (and TensorBoard when it is installed), a progress
 bar, and resume from any checkpoint. ``python train.py --help`` explains every flag; docs/training.md
@@ -8,10 +9,11 @@ explains the outputs.
 
 Robustness:
 
-* every setting is checked before training starts (:func:`preflight`: the env is built and reset, PPO is
-  built or the resumed checkpoint loaded, ``--out`` is created and written): a bad one is a one-line
+* every setting is checked before training starts (:func:`preflight`: the env is built and reset, the
+  model is built or the resumed checkpoint loaded, ``--out`` is created and written): a bad one is a one-line
   error naming the option, exit status 2;
-* a model and its VecNormalize statistics are always committed together, atomically
+* a model and its VecNormalize statistics (and an off-policy model's replay buffer) are always committed
+  together, atomically
   (:func:`agents.checkpoints.commit_checkpoint`), and ``--resume`` refuses a pair that its manifest did
   not commit (exit status 2);
 * SIGINT (Ctrl-C) and SIGTERM stop training at the next env step, commit a checkpoint and exit with 130
@@ -34,10 +36,12 @@ from pathlib import Path
 from typing import Any
 
 from agents import stopping
+from agents.algorithms import ALGORITHMS, OFF_POLICY, build_model, detect_algorithm
 from agents.checkpoints import (
     CHECKPOINT_FORMAT,
     MANIFEST,
     MODEL,
+    REPLAY_BUFFER,
     RUN_CONFIG,
     VEC_NORMALIZE,
     atomic_write_bytes,
@@ -83,6 +87,7 @@ class TrainSettings:
     n_envs: int
     seed: int
     out: Path
+    algo: str = "ppo"
     env_id: str = DEFAULT_ENV_ID
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     max_episode_steps: int | None = None
@@ -95,6 +100,7 @@ class TrainSettings:
     resume: Path | None = None
     resume_vec_normalize: Path | None = None
     resume_num_timesteps: int | None = None
+    resume_replay_buffer: Path | None = None
     clear_out: bool = False
     device: str = "cpu"
     torch_threads: int = 1
@@ -110,13 +116,13 @@ def build_parser() -> argparse.ArgumentParser:
     """The command line of ``train.py`` (every flag documented in its help)."""
     p = OneLineArgumentParser(
         prog="train.py",
-        description="Train SB3 PPO (MlpPolicy) on PiezoTail-v0 with VecNormalize, periodic evaluation, "
-        "checkpoints and CSV logs. Every setting is checked before training starts. Ctrl-C (SIGINT) or "
-        "SIGTERM stops at the next env step and commits a consistent checkpoint (model.zip + "
+        description="Train SB3 PPO, SAC or TD3 (MlpPolicy) on PiezoTail-v0 with VecNormalize, periodic "
+        "evaluation, checkpoints and CSV logs. Every setting is checked before training starts. Ctrl-C "
+        "(SIGINT) or SIGTERM stops at the next env step and commits a consistent checkpoint (model.zip + "
         "vecnormalize.pkl + checkpoint.json, written atomically) in --out; signals during the save are "
-        "deferred, and a third signal interrupts a PPO update at once (the checkpoint is still committed).",
-        epilog="Example: python train.py --task tradeoff --timesteps 200000 --n-envs 2 --seed 0 "
-        "--out runs/t0 --env-kwargs harvest_weight=0.5 config.n_chordwise=4   |   resume: python train.py "
+        "deferred, and a third signal interrupts an update at once (the checkpoint is still committed).",
+        epilog="Example: python train.py --algo sac --task tag --timesteps 20000 --n-envs 2 --seed 0 "
+        "--out runs/t0 --env-kwargs flat_weight=3.0 config.n_chordwise=4   |   resume: python train.py "
         "--resume runs/t0 --timesteps 100000. Exit status: 0 finished; 2 a bad argument or a checkpoint "
         "that cannot be resumed (one line on stderr); 130 stopped by SIGINT, 143 by SIGTERM (resumable). "
         "Loading a model .zip or .pkl unpickles it: only load trusted files. Details: docs/training.md.",
@@ -126,6 +132,15 @@ def build_parser() -> argparse.ArgumentParser:
         choices=TASKS,
         default=None,
         help="environment task and hyperparameter set (default: tradeoff; on --resume: the run's)",
+    )
+    p.add_argument(
+        "--algo",
+        choices=tuple(ALGORITHMS),
+        default=None,
+        help="SB3 algorithm: ppo (on-policy), sac or td3 (off-policy: a replay buffer, saved with each "
+        "checkpoint so that --resume learns on from it); its settings per task are in "
+        "agents/hyperparams.py (default: ppo; on --resume: the run's, read from run_config.json or the "
+        "model zip)",
     )
     p.add_argument(
         "--timesteps",
@@ -146,8 +161,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--seed",
         type=int_in_range(0, MAX_SEED),
         default=None,
-        help=f"seed of PPO and of env i (seed + i), in [0, {MAX_SEED}] (default: 0; on --resume: the run's "
-        "seed + the session number, so a resumed run sees new episodes)",
+        help=f"seed of the algorithm and of env i (seed + i), in [0, {MAX_SEED}] (default: 0; on --resume: "
+        "the run's seed + the session number, so a resumed run sees new episodes)",
     )
     p.add_argument(
         "--out",
@@ -185,11 +200,12 @@ def build_parser() -> argparse.ArgumentParser:
         nargs="+",
         default=None,
         metavar="KEY=VALUE",
-        help="override the task's PPO settings in agents/hyperparams.py (same syntax as "
+        help="override the algorithm's settings for the task in agents/hyperparams.py (same syntax as "
         "--env-kwargs): gamma=0.99 n_steps=512 policy_kwargs.net_arch=[32,32] "
-        "normalize.norm_reward=False; values are range-checked (n_steps >= 1, batch_size >= 2, "
-        "0 < gamma <= 1, ...) and PPO is built with them before training; on --resume only settings that "
-        "do not change the network (learning_rate, n_steps, ent_coef, ...; not policy or policy_kwargs)",
+        "normalize.norm_reward=False (SAC/TD3: gradient_steps=4 action_noise.sigma=0.2 ...); values are "
+        "range-checked (n_steps >= 1, batch_size >= 2, 0 < gamma <= 1, ...) and the model is built with "
+        "them before training; on --resume only settings that do not change the network (learning_rate, "
+        "n_steps, ent_coef, ...; not policy or policy_kwargs)",
     )
     p.add_argument(
         "--vec-env",
@@ -218,8 +234,9 @@ def build_parser() -> argparse.ArgumentParser:
         type=int_in_range(0, MAX_TIMESTEPS),
         default=20_000,
         metavar="N",
-        help="commit checkpoints/ppo_<N>_steps.zip + ppo_vecnormalize_<N>_steps.pkl + ppo_<N>_steps.json "
-        "every N total steps; 0 disables (default 20000)",
+        help="commit checkpoints/<algo>_<N>_steps.zip + <algo>_vecnormalize_<N>_steps.pkl (+ "
+        "<algo>_replay_buffer_<N>_steps.pkl for sac/td3) + <algo>_<N>_steps.json every N total steps; 0 "
+        "disables (default 20000)",
     )
     p.add_argument(
         "--resume",
@@ -227,9 +244,10 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="PATH",
         help="continue from a run folder (its model.zip), a best/ folder or a checkpoint .zip, with its "
-        "VecNormalize statistics; refused (exit 2) when they are not the pair its manifest (checkpoint.json, "
-        "ppo_<N>_steps.json) committed, or fail to load. Folders written before manifests (e.g. "
-        "agents/pretrained/) load with a warning (trusted files only: loading unpickles them)",
+        "VecNormalize statistics (and replay buffer, for sac/td3); refused (exit 2) when they are not "
+        "what its manifest (checkpoint.json, <algo>_<N>_steps.json) committed, or fail to load. Folders "
+        "written before manifests (e.g. agents/pretrained/) load with a warning (trusted files only: "
+        "loading unpickles them)",
     )
     p.add_argument(
         "--overwrite",
@@ -240,7 +258,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--device",
         default="cpu",
-        help="torch device for PPO: cpu, cuda, cuda:N, mps or auto (default cpu: best for MlpPolicy)",
+        help="torch device of the model: cpu, cuda, cuda:N, mps or auto (default cpu: best for MlpPolicy)",
     )
     p.add_argument(
         "--torch-threads",
@@ -284,7 +302,7 @@ def resolve_settings(args: argparse.Namespace) -> TrainSettings:  # noqa: C901 -
     env_overrides = parse_kv_pairs(args.env_kwargs, option="--env-kwargs")
     hp_overrides = parse_kv_pairs(args.hyperparams, option="--hyperparams")
     saved: dict[str, Any] = {}
-    resume = stats = files = None
+    resume = stats = files = replay = None
     resume_steps = None
     notes: list[str] = []
     if args.resume is not None:
@@ -303,6 +321,7 @@ def resolve_settings(args: argparse.Namespace) -> TrainSettings:  # noqa: C901 -
         except ValueError as exc:  # InconsistentCheckpointError included
             raise ValueError(f"--resume: {exc}") from None
         resume, stats, resume_steps = ckpt.model, ckpt.vec_normalize, ckpt.num_timesteps
+        replay = ckpt.replay_buffer
         if not stats.is_file():  # fail before starting any worker
             raise FileNotFoundError(f"--resume: VecNormalize statistics {stats} for {resume} do not exist; "
                                     "resume from a run folder or a checkpoint saved by train.py")  # fmt: skip
@@ -324,6 +343,13 @@ def resolve_settings(args: argparse.Namespace) -> TrainSettings:  # noqa: C901 -
         raise ValueError(f"--resume: the run's task {task!r} is none of {list(TASKS)}")
     if saved.get("task") not in (None, task):
         raise ValueError(f"--task {task} differs from the resumed run's task {saved['task']!r}")
+    saved_algo = saved.get("algo") or (detect_algorithm(resume) if resume is not None else None)
+    algo = args.algo or saved_algo or "ppo"
+    if saved_algo not in (None, algo):
+        raise ValueError(f"--algo {algo} differs from the resumed run's algorithm {saved_algo!r}")
+    if resume is not None and algo in OFF_POLICY and replay is None:
+        notes.append(f"warning: {resume} was committed without its replay buffer; {algo.upper()} goes on "
+                     "learning from an empty one")  # fmt: skip
     session = len(saved.get("sessions", []))
     seed = args.seed if args.seed is not None else int(saved.get("seed", 0)) + session
     n_envs = args.n_envs or int(saved.get("n_envs", min(8, os.cpu_count() or 1)))
@@ -340,8 +366,8 @@ def resolve_settings(args: argparse.Namespace) -> TrainSettings:  # noqa: C901 -
         hint = f"continue it with --resume {out}, " if resume is None else ""
         raise ValueError(f"--out: {out} already holds a run; {hint}choose another --out, or pass --overwrite")
     try:
-        hp_base = saved.get("hyperparams") if saved.get("hyperparams") else hyperparams_for(task)
-        hyperparams = hyperparams_for(task, deep_merge(hp_base, hp_overrides))
+        hp_base = saved.get("hyperparams") if saved.get("hyperparams") else hyperparams_for(task, algo=algo)
+        hyperparams = hyperparams_for(task, deep_merge(hp_base, hp_overrides), algo=algo)
     except ValueError as exc:
         raise ValueError(f"--hyperparams: {exc}") from None
     env_kwargs = deep_merge(saved.get("env_kwargs", {}), env_overrides)
@@ -350,12 +376,13 @@ def resolve_settings(args: argparse.Namespace) -> TrainSettings:  # noqa: C901 -
         max_steps = saved.get("max_episode_steps")
     vec_env = args.vec_env or ("subproc" if n_envs > 1 else "dummy")
     return TrainSettings(
-        task=task, timesteps=args.timesteps, n_envs=n_envs, seed=seed, out=out,
+        task=task, timesteps=args.timesteps, n_envs=n_envs, seed=seed, out=out, algo=algo,
         env_id=args.env_id or saved.get("env_id", DEFAULT_ENV_ID), env_kwargs=env_kwargs,
         max_episode_steps=max_steps, hyperparams=hyperparams, hyperparam_overrides=hp_overrides,
         vec_env=vec_env, eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
         checkpoint_freq=args.checkpoint_freq, resume=resume, resume_vec_normalize=stats,
-        resume_num_timesteps=resume_steps, clear_out=occupied and not in_place, device=args.device,
+        resume_num_timesteps=resume_steps, resume_replay_buffer=replay, clear_out=occupied and not in_place,
+        device=args.device,
         torch_threads=args.torch_threads, progress_bar=args.progress_bar, tensorboard=args.tensorboard,
         verbose=args.verbose, history=list(saved.get("sessions", [])), notes=notes,
     )  # fmt: skip
@@ -363,13 +390,12 @@ def resolve_settings(args: argparse.Namespace) -> TrainSettings:  # noqa: C901 -
 
 def preflight(s: TrainSettings) -> None:  # noqa: C901 - one check per setting, in order
     """Check every setting before training starts, the way training will use it: the ranges of the
-    seed and env count, the device, the env (built and reset with the settings), PPO (built with the
+    seed and env count, the device, the env (built and reset with the settings), the model (built with the
     hyperparameters, or the resumed checkpoint loaded onto the env) and ``--out`` (created, written).
 
     :param s: the settings.
     :raises ValueError: for the first bad setting, naming its option and what is allowed.
     """
-    from stable_baselines3 import PPO
     from stable_baselines3.common.utils import get_device
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
@@ -400,23 +426,28 @@ def preflight(s: TrainSettings) -> None:  # noqa: C901 - one check per setting, 
             raise ValueError(f"--env-kwargs: {s.env_id} fails to reset with {s.env_kwargs}: "
                              f"{type(exc).__name__}: {one_line(exc)}") from None  # fmt: skip
         venv = DummyVecEnv([lambda: env])
-        policy, ppo_kwargs, norm_kwargs = split_hyperparams(s.hyperparams)
+        _, _, norm_kwargs = split_hyperparams(s.hyperparams)
         if s.resume is None:
-            # one env here: n_steps * n_envs >= 2 is checked above, so let one env have 2 steps
-            check_kwargs = {**ppo_kwargs, "n_steps": max(2, int(ppo_kwargs.get("n_steps", 2048)))}
+            check_hp = dict(s.hyperparams)
+            if s.algo == "ppo":  # one env here: n_steps * n_envs >= 2 is checked above, so let one env have 2
+                check_hp["n_steps"] = max(2, int(check_hp.get("n_steps", 2048)))
+            else:  # a buffer of the real size is allocated when training starts, not for this check
+                check_hp["buffer_size"] = min(int(check_hp.get("buffer_size", 1)), 1000)
+                check_hp["batch_size"] = min(int(check_hp.get("batch_size", 1)), 1000)
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
-                    PPO(policy, VecNormalize(venv, **norm_kwargs), seed=s.seed, device=s.device, verbose=0,
-                        **check_kwargs)  # fmt: skip
+                    build_model(
+                        s.algo, check_hp, VecNormalize(venv, **norm_kwargs), seed=s.seed, device=s.device
+                    )
             except Exception as exc:  # SB3's and torch's own checks
-                raise ValueError(f"--hyperparams: PPO rejects these settings: {type(exc).__name__}: "
-                                 f"{one_line(exc)}") from None  # fmt: skip
+                raise ValueError(f"--hyperparams: {s.algo.upper()} rejects these settings: "
+                                 f"{type(exc).__name__}: {one_line(exc)}") from None  # fmt: skip
         else:
             try:
                 vec_normalize = load_vec_normalize(s.resume_vec_normalize, venv)
-                _, ppo_overrides, _ = split_hyperparams({"normalize": {}, **s.hyperparam_overrides})
-                model = load_model(s.resume, env=vec_normalize, device=s.device, **ppo_overrides)
+                _, overrides, _ = split_hyperparams({"normalize": {}, **s.hyperparam_overrides})
+                model = load_model(s.resume, env=vec_normalize, device=s.device, algo=s.algo, **overrides)
             except (ValueError, FileNotFoundError) as exc:
                 raise ValueError(f"--resume: {exc}") from None
             if s.resume_num_timesteps is not None and model.num_timesteps != s.resume_num_timesteps:
@@ -447,7 +478,7 @@ def _versions() -> dict[str, str]:
 
 def _write_run_config(s: TrainSettings, sessions: list[dict], num_timesteps: int, status: str) -> None:
     cfg = {
-        "task": s.task, "env_id": s.env_id, "env_kwargs": s.env_kwargs,
+        "task": s.task, "algo": s.algo, "env_id": s.env_id, "env_kwargs": s.env_kwargs,
         "max_episode_steps": s.max_episode_steps,
         "hyperparams": s.hyperparams, "seed": sessions[0]["seed"],
         "n_envs": s.n_envs, "vec_env": s.vec_env, "num_timesteps": num_timesteps, "status": status,
@@ -457,9 +488,10 @@ def _write_run_config(s: TrainSettings, sessions: list[dict], num_timesteps: int
         atomic_write_bytes(s.out / RUN_CONFIG, (json.dumps(jsonable(cfg), indent=2) + "\n").encode())
 
 
-def _save(model, vec_normalize, folder: Path) -> None:
-    """Commit ``model`` + its statistics in ``folder`` (atomically; see :func:`commit_checkpoint`)."""
-    commit_checkpoint(folder, model, vec_normalize)
+def _save(model, vec_normalize, folder: Path, replay_buffer: bool = False) -> None:
+    """Commit ``model`` + its statistics (+ its replay buffer) in ``folder`` (atomically; see
+    :func:`commit_checkpoint`)."""
+    commit_checkpoint(folder, model, vec_normalize, replay_name=REPLAY_BUFFER if replay_buffer else None)
 
 
 def _close_env(env) -> None:
@@ -507,7 +539,6 @@ def train(s: TrainSettings, callbacks: Sequence[Any] = ()) -> int:  # noqa: C901
         consistent checkpoint is committed either way).
     """
     import torch
-    from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import EvalCallback
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.vec_env import VecNormalize
@@ -527,7 +558,8 @@ def train(s: TrainSettings, callbacks: Sequence[Any] = ()) -> int:  # noqa: C901
     s.out.mkdir(parents=True, exist_ok=True)
     session = len(s.history)
     log_dir = s.out / "logs" / f"run_{session:03d}"
-    policy, ppo_kwargs, norm_kwargs = split_hyperparams(s.hyperparams)
+    _, _, norm_kwargs = split_hyperparams(s.hyperparams)
+    off_policy = s.algo in OFF_POLICY
     env_args = {"env_id": s.env_id, "task": s.task, "env_kwargs": s.env_kwargs,
                 "max_episode_steps": s.max_episode_steps}  # fmt: skip
     venv = eval_venv = None
@@ -540,19 +572,23 @@ def train(s: TrainSettings, callbacks: Sequence[Any] = ()) -> int:  # noqa: C901
             for key, value in norm_kwargs.items():
                 setattr(vec_normalize, key, value)
             # only what the command line changes (the zip holds the rest)
-            _, ppo_overrides, _ = split_hyperparams({"normalize": {}, **s.hyperparam_overrides})
-            model = load_model(s.resume, env=vec_normalize, device=s.device, **ppo_overrides)
+            _, overrides, _ = split_hyperparams({"normalize": {}, **s.hyperparam_overrides})
+            model = load_model(s.resume, env=vec_normalize, device=s.device, algo=s.algo, **overrides)
             model.set_random_seed(s.seed)
+            if off_policy and s.resume_replay_buffer is not None:
+                model.load_replay_buffer(str(s.resume_replay_buffer))
         else:
             vec_normalize = VecNormalize(venv, **norm_kwargs)
-            model = PPO(policy, vec_normalize, seed=s.seed, device=s.device, verbose=s.verbose, **ppo_kwargs)
+            model = build_model(s.algo, s.hyperparams, vec_normalize, seed=s.seed, device=s.device,
+                                verbose=s.verbose)  # fmt: skip
         model.verbose = s.verbose
         model.set_logger(configure(str(log_dir), _logger_formats(s)))
 
         cbs: list[Any] = [PhysicsLoggerCallback()]
         if s.checkpoint_freq > 0:
             cbs.append(AtomicCheckpointCallback(max(s.checkpoint_freq // s.n_envs, 1), s.out / "checkpoints",
-                                                name_prefix="ppo", verbose=s.verbose))  # fmt: skip
+                                                name_prefix=s.algo, verbose=s.verbose,
+                                                replay_buffer=off_policy))  # fmt: skip
         if s.eval_freq > 0:
             # statistics copied from the training env at each evaluation (EvalCallback syncs them)
             eval_venv = VecNormalize(
@@ -594,14 +630,14 @@ def train(s: TrainSettings, callbacks: Sequence[Any] = ()) -> int:  # noqa: C901
         except Exception:  # save what there is, then let the error through
             with stopping.critical():
                 record.update(status="crashed", end_num_timesteps=int(model.num_timesteps))
-                _save(model, vec_normalize, s.out)
+                _save(model, vec_normalize, s.out, off_policy)
                 _write_run_config(s, sessions, int(model.num_timesteps), "crashed")
             raise
         else:
             if stopping.stop_requested() and model.num_timesteps < target:
                 status, code = "interrupted", stopping.exit_code(EXIT_INTERRUPTED)
         with stopping.critical():
-            _save(model, vec_normalize, s.out)
+            _save(model, vec_normalize, s.out, off_policy)
             record.update(status=status, end_num_timesteps=int(model.num_timesteps))
             if stopping.received() is not None:
                 record["signal"] = signal.Signals(stopping.received()).name

@@ -79,7 +79,7 @@ class PiezoTailEnv(gym.Env):
     | 9 | RMS voltage | / 10 V | V |
     | 10 | trailing-edge amplitude ratio A/A_inf | - | - |
     | 11 | trailing-edge slope amplitude | / 0.5 rad | rad |
-    | 12 | task's: demand (``thrust_tracking``), 2 E/E_max - 1 (``tag``), 0 | demand / T_ref | N, J |
+    | 12 | task's: price (``tradeoff``), demand (``thrust_tracking``), 2 E/E_max - 1 (``tag``) | - | -, N, J |
     | 13 | free-stream speed | / 0.33 m/s - 1 | m/s |
 
     Electrical quantities use the step-averaged voltage (V^n + V^{n+1})/2, the one the trapezoidal
@@ -87,7 +87,9 @@ class PiezoTailEnv(gym.Env):
     of that update after a sudden change of R (when dt >> R C_p) as harvest.
 
     ## Rewards
-    ``tradeoff``: ``thrust_weight * T/T_ref + harvest_weight * P_h/P_h_ref - effort_weight * P_in/P_ref``.
+    ``tradeoff``: ``thrust_weight * T/T_ref + lambda * P_h/P_h_ref - effort_weight * P_in/P_ref``, the
+    harvest's weight lambda = ``harvest_weight`` x a price drawn from ``harvest_price_range`` in
+    segments of ``demand_segment_steps`` (observed; :class:`piezotail_env.tasks.TradeoffTask`).
     ``thrust_tracking``: ``-tracking_weight * |T - T_d| / T_ref + harvest_weight * P_h/P_h_ref
     - effort_weight * P_in/P_ref``, with the demand T_d of the step. T_ref = 1/2 rho U^2 b c
     (``thrust_reference_n``, a thrust coefficient of 1), P_ref = 1/2 rho U^3 b c
@@ -99,7 +101,7 @@ class PiezoTailEnv(gym.Env):
     (:class:`piezotail_env.tasks.TagTask`: a ``store_capacity_j`` store charged by the harvest,
     a hidden load drawn from ``sensor_load_range_w`` in segments of ``demand_segment_steps``).
     ``info`` carries every term, and the tag's ``stored_energy_j``, ``state_of_charge``,
-    ``sensor_load_w`` and ``uncovered_energy_j``.
+    ``sensor_load_w`` and ``uncovered_energy_j``, and the tradeoff's ``harvest_price``.
 
     ## Starting State
     The tail at rest in still relative flow; the initial command is drawn uniformly from the action
@@ -127,7 +129,8 @@ class PiezoTailEnv(gym.Env):
     action ranges above, ``thrust_weight`` (1.0), ``harvest_weight`` (1.0), ``effort_weight`` (0.2),
     ``tracking_weight`` (4.0), ``thrust_demand_range`` ((0.1, 0.8), thrust coefficients),
     ``demand_segment_steps`` ((6, 16)), ``store_capacity_j`` (0.02), ``sensor_load_range_w``
-    ((0.005, 0.03)), ``flat_weight`` (2.0), ``flow_speed_range`` (None = the config's U_inf),
+    ((0.005, 0.03)), ``flat_weight`` (2.0), ``harvest_price_range`` ((0.0, 0.3)), ``flow_speed_range``
+    (None = the config's U_inf),
     ``harvest_reference_w`` (1e-2), ``input_power_scale`` (5.0), ``failure_penalty`` (10.0),
     ``render_mode`` (None; "rgb_array": ``render()`` returns the current frame; "rgb_array_list":
     the frames drawn during the steps since the last call, the form
@@ -148,6 +151,11 @@ class PiezoTailEnv(gym.Env):
       the steps per cycle grow in proportion to k above ``step_knee_reduced_frequency`` = 7. The
       ``tag`` task (an energy store with a hidden sensor load); observation 12 is the task's own
       observation (the tag's state of charge).
+    * v0, ``tradeoff`` redesigned: the harvest's weight is ``harvest_weight`` x a price that changes
+      in segments along the episode (``harvest_price_range``, default 0-0.3) and is observation 12.
+      With a fixed weight the task's optimum was a constant command at the action bounds (a sweep,
+      not an RL problem); ``harvest_price_range=(1, 1)`` gives the earlier reward (observation 12 is
+      then 1, not 0).
     """
 
     #: render_fps: one frame per env step in real time at the lowest frequency of the default range
@@ -176,6 +184,7 @@ class PiezoTailEnv(gym.Env):
         store_capacity_j: float = 0.02,
         sensor_load_range_w: tuple[float, float] = (0.005, 0.03),
         flat_weight: float = 2.0,
+        harvest_price_range: tuple[float, float] = (0.0, 0.3),
         flow_speed_range: tuple[float, float] | None = None,
         harvest_reference_w: float = 1e-2,
         input_power_scale: float = 5.0,
@@ -204,6 +213,7 @@ class PiezoTailEnv(gym.Env):
                 tracking_weight=tracking_weight, thrust_demand_range=thrust_demand_range,
                 demand_segment_steps=demand_segment_steps, store_capacity_j=store_capacity_j,
                 sensor_load_range_w=sensor_load_range_w, flat_weight=flat_weight,
+                harvest_price_range=harvest_price_range,
             )  # fmt: skip
         self.fidelity = fidelity
         self.base_config = config

@@ -48,7 +48,8 @@ class Task:
         coefficients). :param demand_segment_steps: (low, high) steps per demand (or load) level.
     :param store_capacity_j: the tag's energy store (J). :param sensor_load_range_w: (low, high)
         levels of the tag's sensor load (W). :param flat_weight: weight of the load's uncovered
-        fraction.
+        fraction. :param harvest_price_range: (low, high) levels of the harvest's price in
+        ``tradeoff`` (a factor on ``harvest_weight``).
     Every task accepts every keyword (they are env keywords); each uses the ones it names.
     """
 
@@ -68,7 +69,10 @@ class Task:
         store_capacity_j: float = 0.02,
         sensor_load_range_w: tuple[float, float] = (0.005, 0.03),
         flat_weight: float = 2.0,
+        harvest_price_range: tuple[float, float] = (0.0, 0.3),
     ) -> None:
+        self.harvest_price_range = check_range("harvest_price_range", harvest_price_range, 0.0, 100.0,
+                                               allow_equal=True)  # fmt: skip
         self.store_capacity_j = check_real("store_capacity_j", store_capacity_j, 1e-6, 1e3)
         self.sensor_load_range_w = check_range("sensor_load_range_w", sensor_load_range_w, 0.0, 10.0)
         if self.sensor_load_range_w[0] <= 0.0:
@@ -116,14 +120,54 @@ class Task:
 
 
 class TradeoffTask(Task):
-    """``thrust_weight T/T_ref + harvest_weight P_h/P_h_ref - effort_weight P_in/P_ref``."""
+    """Trade thrust against harvest at a price that changes along the episode.
+
+    ``thrust_weight T/T_ref + lambda P_h/P_h_ref - effort_weight P_in/P_ref``, where the harvest's
+    weight lambda = ``harvest_weight`` p and the price p takes levels drawn uniformly from
+    ``harvest_price_range``, each held for a random number of steps in ``demand_segment_steps``
+    (a mission planner's value of banked energy). Observation 12 is lambda.
+
+    Default prices 0-0.3: on the accurate fidelity's steady landscape the best gait moves with
+    lambda through the action range, from 10 deg, 4 Hz (lambda = 0: swim efficiently) to 6, 8, 10
+    and 12 deg at 13 Hz (lambda = 0.05, 0.1, 0.2, 0.3); averaged over the prices the best constant
+    (8 deg, 13 Hz) scores 0.056 per step less than the best gait at each price (docs/tasks.md).
+    ``harvest_price_range=(1, 1)`` is a stationary task whose optimum is a constant command.
+    """
 
     name = "tradeoff"
-    description = "trade mean thrust against harvested power and the input power it costs"
+    description = "trade thrust against harvested power at a changing, observed price, minus the input power"
+
+    def __init__(self, **options: Any) -> None:
+        super().__init__(**options)
+        self.price = self.harvest_price_range[0]
+        self._left = 0
+
+    def reset(self, rng):
+        self._left = 0
+        self._next_price(rng)
+
+    def _next_price(self, rng: np.random.Generator) -> None:
+        if self._left <= 0:
+            self.price = float(rng.uniform(*self.harvest_price_range))
+            self._left = int(rng.integers(self.demand_segment_steps[0], self.demand_segment_steps[1] + 1))
+
+    def after_step(self, rng):
+        self._left -= 1
+        self._next_price(rng)
+
+    def harvest_value(self) -> float:
+        """lambda = ``harvest_weight`` x the current price (-)."""
+        return self.harvest_weight * self.price
+
+    def observation(self):
+        return self.harvest_value()
+
+    def info(self):
+        return {"harvest_price": self.harvest_value()}
 
     def reward(self, stats, demand_c, scales):
         terms = {
-            "harvest": self.harvest_weight * (stats["harvested_power_w"] / scales.harvest_w),
+            "harvest": self.harvest_value() * (stats["harvested_power_w"] / scales.harvest_w),
             "effort": -self.effort_weight * (stats["input_power_w"] / scales.power_w),
             "thrust": self.thrust_weight * (stats["thrust_n"] / scales.thrust_n),
         }

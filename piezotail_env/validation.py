@@ -51,13 +51,16 @@ def check_nonnegative(name: str, value: Any) -> float:
     return float(value)
 
 
-def check_range(name: str, rng: Any, lo: float, hi: float) -> tuple[float, float]:
-    """A pair low < high of finite real numbers within [lo, hi], as floats."""
+def check_range(name: str, rng: Any, lo: float, hi: float, allow_equal: bool = False) -> tuple[float, float]:
+    """A pair low < high (low <= high with ``allow_equal``) of finite real numbers within [lo, hi], as
+    floats."""
     if isinstance(rng, (str, bytes)) or not hasattr(rng, "__len__") or len(rng) != 2:
         raise ValueError(f"{name} must be a pair (low, high), got {rng!r}")
     if not (is_real(rng[0]) and is_real(rng[1])):
         raise ValueError(f"{name} must be a pair of real numbers (low, high), got {rng!r}")
     a, b = float(rng[0]), float(rng[1])
-    if not (math.isfinite(a) and math.isfinite(b)) or not (lo <= a < b <= hi):
-        raise ValueError(f"{name} must be a pair low < high within [{lo:g}, {hi:g}], got {rng!r}")
+    ordered = a <= b if allow_equal else a < b
+    if not (math.isfinite(a) and math.isfinite(b)) or not (lo <= a <= hi and lo <= b <= hi and ordered):
+        rel = "<=" if allow_equal else "<"
+        raise ValueError(f"{name} must be a pair low {rel} high within [{lo:g}, {hi:g}], got {rng!r}")
     return a, b

@@ -110,20 +110,43 @@ def test_bad_env_kwargs_on_the_command_line_exit_with_a_message(tmp_path, capsys
 
 
 def test_hyperparams_are_data_with_the_documented_discounts():
-    # docs/training.md: the stationary tradeoff needs gamma close to 1, tracking is nearly myopic
-    assert HYPERPARAMS["tradeoff"]["gamma"] == 0.999 and HYPERPARAMS["thrust_tracking"]["gamma"] == 0.95
-    for task, hp in HYPERPARAMS.items():
-        assert hp["policy"] == "MlpPolicy", task
-        assert hyperparams_for(task)["normalize"]["norm_obs"]
+    # docs/training.md: the observed price and demand make those tasks nearly myopic; the tag's store
+    # carries a gait's consequences over a few load segments
+    for algo, per_task in HYPERPARAMS.items():
+        assert {t: hp["gamma"] for t, hp in per_task.items()} == {"tradeoff": 0.95, "thrust_tracking": 0.95,
+                                                                  "tag": 0.98}  # fmt: skip
+        for task, hp in per_task.items():
+            assert hp["policy"] == "MlpPolicy", task
+            assert hyperparams_for(task, algo=algo)["normalize"]["norm_obs"]
     hp = hyperparams_for("tradeoff", parse_kv_pairs(["gamma=0.99", "policy_kwargs.net_arch=[8]"],
                                                      option="--hyperparams"))  # fmt: skip
     assert hp["gamma"] == 0.99 and hp["policy_kwargs"]["net_arch"] == [8]
-    assert hp["policy_kwargs"]["log_std_init"] == HYPERPARAMS["tradeoff"]["policy_kwargs"]["log_std_init"]
-    assert HYPERPARAMS["tradeoff"]["gamma"] != 0.99  # the defaults are not modified
-    with pytest.raises(ValueError, match="unknown hyperparameter"):
+    ppo = HYPERPARAMS["ppo"]["tradeoff"]
+    assert hp["policy_kwargs"]["log_std_init"] == ppo["policy_kwargs"]["log_std_init"]
+    assert ppo["gamma"] != 0.99  # the defaults are not modified
+    with pytest.raises(ValueError, match="unknown ppo hyperparameter"):
         hyperparams_for("tradeoff", {"learning_rat": 1e-3})
     with pytest.raises(ValueError, match="normalize"):
         hyperparams_for("tradeoff", {"normalize": {"gamma": 0.9}})
+
+
+@pytest.mark.parametrize(("algo", "bad", "words"), [
+    ("sac", {"n_epochs": 3}, "unknown sac hyperparameter"),
+    ("td3", {"ent_coef": 0.1}, "unknown td3 hyperparameter"),
+    ("ppo", {"buffer_size": 10}, "unknown ppo hyperparameter"),
+    ("sac", {"ent_coef": "autox"}, "ent_coef must be"),
+    ("sac", {"ent_coef": -1.0}, "ent_coef must be"),
+    ("sac", {"tau": 0.0}, r"tau must be a number in \(0, 1\]"),
+    ("sac", {"train_freq": (4, "minute")}, "train_freq"),
+    ("td3", {"action_noise": {"type": "normal", "sigma": 0.0}}, "action_noise"),
+    ("td3", {"policy_kwargs": {"net_arch": {"pi": [8], "vf": [8]}}}, "'qf'"),
+    ("sac", {"gradient_steps": -2}, "gradient_steps"),
+])  # fmt: skip
+def test_off_policy_hyperparameters_are_checked_per_algorithm(algo, bad, words):
+    with pytest.raises(ValueError, match=words):
+        hyperparams_for("tag", bad, algo=algo)
+    with pytest.raises(ValueError, match="algorithm must be one of"):
+        hyperparams_for("tag", algo="a2c")
 
 
 def test_refuses_to_overwrite_a_run(trained_run):
@@ -359,4 +382,53 @@ def test_every_registered_task_has_hyperparameters():
     from agents.hyperparams import HYPERPARAMS
     from piezotail_env.tasks import TASKS
 
-    assert set(TASKS) == set(HYPERPARAMS)
+    for algo in ("ppo", "sac", "td3"):
+        assert set(TASKS) == set(HYPERPARAMS[algo])
+
+
+TINY_OFF_POLICY_HP = ["learning_starts=16", "batch_size=16", "buffer_size=1000", "gradient_steps=1",
+                      "policy_kwargs.net_arch=[16,16]"]  # fmt: skip
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3"])
+def test_off_policy_runs_commit_their_replay_buffer_and_resume_from_it(algo, tmp_path):
+    """SAC and TD3 train, checkpoint, resume and evaluate like PPO; the replay buffer is committed with
+    the model and statistics, and a resumed run learns on from the buffer it left."""
+    from agents.algorithms import detect_algorithm
+    from agents.checkpoints import resolve_checkpoint
+
+    out = tmp_path / algo
+    argv = train_argv(out, "--algo", algo, timesteps=64)
+    i = argv.index("--hyperparams")
+    argv[i + 1 : i + 1 + len(TINY_HP)] = TINY_OFF_POLICY_HP
+    assert tr.main(argv) == 0
+    cfg = json.loads((out / "run_config.json").read_text())
+    assert cfg["algo"] == algo and cfg["hyperparams"]["gradient_steps"] == 1
+    assert detect_algorithm(out / "model.zip") == algo
+    ckpt = resolve_checkpoint(out)
+    assert ckpt.replay_buffer is not None and ckpt.replay_buffer.name == "replay_buffer.pkl"
+    periodic = resolve_checkpoint(out / "checkpoints" / f"{algo}_32_steps.zip")
+    assert periodic.replay_buffer.name == f"{algo}_replay_buffer_32_steps.pkl"
+    # resume: no --algo needed (the run's), the buffer goes on filling
+    assert tr.main(["--resume", str(out), "--timesteps", "32", "--no-progress-bar", "--verbose", "0",
+                    "--eval-freq", "0", "--checkpoint-freq", "0"]) == 0  # fmt: skip
+    model = load_model(out / "model.zip")
+    assert type(model).__name__ == algo.upper() and model.num_timesteps == 96
+    model.load_replay_buffer(str(resolve_checkpoint(out).replay_buffer))
+    assert model.replay_buffer.size() == 96
+    with pytest.raises(SystemExit):  # another algorithm than the run's
+        tr.main(["--resume", str(out), "--algo", "ppo", "--timesteps", "8", "--verbose", "0"])
+    with pytest.raises(ValueError, match="not PPO"):
+        load_model(out / "model.zip", algo="ppo")
+    # evaluate reads the algorithm from the zip
+    evaluation = tmp_path / "eval"
+    assert ev.main([str(out), "--episodes", "1", "--seed", "5", "--out", str(evaluation), "--no-plots"]) == 0
+    summary = json.loads((tmp_path / "eval" / "summary.json").read_text())
+    assert summary["policy"].startswith(algo.upper())
+
+
+def test_the_rule_baseline_through_the_evaluate_command(tmp_path):
+    out = tmp_path / "rule"
+    assert ev.main(["--baseline", "rule", "--task", "tag", "--env-kwargs", *TINY_ENV, "--max-episode-steps",
+                    "3", "--episodes", "1", "--out", str(out), "--no-plots"]) == 0  # fmt: skip
+    assert json.loads((out / "summary.json").read_text())["policy"] == "rule TagRule"

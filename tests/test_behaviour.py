@@ -116,10 +116,21 @@ def test_simulate_outputs_unchanged_whole_matrix(name):
 @pytest.mark.parametrize("episode", META["episodes"], ids=lambda e: e["name"])
 def test_env_episodes_unchanged(episode):
     name = episode["name"]
-    obs, rew, info, keys = env_episode(episode["task"], episode["fidelity"], episode["steps"])
+    skip_obs: tuple[int, ...] = ()
+    if episode["task"] == "tradeoff":
+        # the recorded tradeoff had a fixed harvest weight: a price held at 1; observation 12 is that
+        # price now (it was 0), and info carries it
+        obs, rew, info, keys = env_episode("tradeoff", episode["fidelity"], episode["steps"],
+                                           harvest_price_range=(1.0, 1.0))  # fmt: skip
+        assert np.all(obs[1:, 12] == 1.0) and np.all(info[:, keys.index("harvest_price")] == 1.0)
+        info = np.delete(info, keys.index("harvest_price"), axis=1)
+        keys = [k for k in keys if k != "harvest_price"]
+        skip_obs = (12,)
+    else:
+        obs, rew, info, keys = env_episode(episode["task"], episode["fidelity"], episode["steps"])
     assert keys == episode["info_keys"]
     old_obs = _DATA[f"{name}/obs"]
-    keep = [i for i in range(old_obs.shape[1]) if i not in ENV_AMPLITUDE_OBS]
+    keep = [i for i in range(old_obs.shape[1]) if i not in ENV_AMPLITUDE_OBS + skip_obs]
     _close(obs[:, keep], old_obs[:, keep], rtol=1e-6, what=f"{name} observations (float32)")
     _close(rew, _DATA[f"{name}/reward"], what=f"{name} rewards")
     old_info = _DATA[f"{name}/info"]

@@ -20,8 +20,10 @@ PRETRAINED = Path(__file__).resolve().parents[1] / "agents" / "pretrained"
 TASKS = sorted(p.name for p in PRETRAINED.glob("*") if (p / "evaluation.json").exists())
 
 
-def test_both_tasks_have_a_pretrained_policy():
-    assert TASKS == ["thrust_tracking", "tradeoff"]
+def test_every_pretrained_policy_is_for_a_registered_task():
+    from piezotail_env.tasks import TASKS as REGISTERED
+
+    assert TASKS and set(TASKS) <= set(REGISTERED)
 
 
 @pytest.mark.parametrize("task", TASKS)

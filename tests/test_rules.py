@@ -4,8 +4,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import piezotail_env  # noqa: F401  (registers PiezoTail-v0)
-from agents.rules import RULES, TagRule, TrackingRule, rule_for
+import piezotail_env.tasks
+from agents.rules import RULES, PriceRule, TagRule, TrackingRule, rule_for
 
 SMALL = {"config": {"n_chordwise": 4, "n_spanwise": 4, "n_elements": 4}, "steps_per_cycle": 16,
          "spin_up_cycles": 0.5}  # fmt: skip
@@ -47,7 +47,20 @@ def test_the_tag_rule_swims_efficiently_when_full_and_harvests_harder_as_the_sto
         TagRule(env, soc_high=0.0)
 
 
-def test_every_rule_runs_an_episode_and_tasks_without_one_are_refused():
+def test_the_price_rule_swims_efficiently_at_no_price_and_harvests_harder_as_it_rises():
+    env = gym.make("PiezoTail-v0", task="tradeoff", **SMALL)
+    base = env.unwrapped
+    rule = PriceRule(env)
+    amp, f, _ = base.action_to_command(rule.predict(_obs(task_obs=0.0)))
+    assert (amp, f) == pytest.approx((10.0, 4.0), rel=1e-5)
+    # the landscape's steps 6 -> 8 -> 10 -> 12 deg at 13 Hz (docs/tasks.md)
+    for price, want in ((0.04, 6.0), (0.12, 8.0), (0.2, 10.0), (0.3, 12.0), (5.0, 12.0)):
+        amp, f, r = base.action_to_command(rule.predict(_obs(task_obs=price)))
+        assert (amp, f) == pytest.approx((want, 13.0), rel=1e-5)
+        assert r == pytest.approx(base.base_config.optimal_resistance_ohm(13.0), rel=1e-4)
+
+
+def test_every_task_has_a_rule_that_runs_an_episode():
     for task in RULES:
         env = gym.make("PiezoTail-v0", task=task, max_episode_steps=3, **SMALL)
         rule = rule_for(env)
@@ -55,5 +68,4 @@ def test_every_rule_runs_an_episode_and_tasks_without_one_are_refused():
         for _ in range(3):
             obs, r, term, trunc, info = env.step(rule.predict(obs))
             assert np.isfinite(r) and not info["solver_failed"]
-    with pytest.raises(ValueError, match="no hand-written rule"):
-        rule_for(gym.make("PiezoTail-v0", task="tradeoff", **SMALL))
+    assert set(RULES) == set(piezotail_env.tasks.TASKS)

@@ -111,3 +111,42 @@ def test_a_harvesting_gait_charges_the_store_that_an_efficient_gait_drains():
         soc[name] = (base.task.state_of_charge() - s0, float(np.mean(rewards)))
     assert soc["harvesting"][0] > 0.0 > soc["efficient"][0]
     assert soc["efficient"][1] > soc["harvesting"][1] + 0.3
+
+
+def test_the_tradeoff_prices_the_harvest_at_a_level_held_in_segments():
+    """lambda = harvest_weight x price, the price drawn from its range and held 3-5 steps; the
+    reward is T/T_ref + lambda P_h/P_h_ref - effort_weight P_in/P_ref and observation 12 is lambda."""
+    task = make_task(
+        "tradeoff", harvest_weight=2.0, harvest_price_range=(0.1, 0.2), demand_segment_steps=(3, 5)
+    )
+    task.reset(np.random.default_rng(3))
+    rng = np.random.default_rng(4)
+    prices = []
+    for _ in range(200):
+        lam = task.observation()
+        r, terms = task.reward(_stats(0.02, 0.1, thrust_n=0.22, input_w=0.029), 0.0, SCALES)
+        assert terms["harvest"] == pytest.approx(lam * 0.02 / 1e-2, rel=1e-12)
+        assert r == pytest.approx(0.5 + lam * 2.0 - 0.2 * 0.2, rel=1e-12)
+        assert task.info() == {"harvest_price": lam}
+        prices.append(lam / 2.0)
+        task.after_step(rng)
+    prices = np.array(prices)
+    assert prices.min() >= 0.1 and prices.max() <= 0.2
+    runs = np.diff(np.flatnonzero(np.diff(prices) != 0.0))
+    assert runs.min() >= 3 and runs.max() <= 5
+
+
+def test_a_fixed_price_gives_the_stationary_tradeoff():
+    task = make_task("tradeoff", harvest_price_range=(1.0, 1.0))
+    task.reset(np.random.default_rng(0))
+    for _ in range(20):
+        task.after_step(np.random.default_rng(1))
+        assert task.observation() == 1.0
+
+
+@pytest.mark.parametrize("bad", [(0.3, 0.1), (-0.1, 0.2), (0.0, np.inf), (0.1,)])
+def test_a_bad_price_range_names_the_parameter(bad):
+    with pytest.raises(ValueError, match="harvest_price_range"):
+        make_task("tradeoff", harvest_price_range=bad)
+    with pytest.raises(ValueError, match="harvest_price_range"):
+        gym.make("PiezoTail-v0", harvest_price_range=bad)

@@ -148,7 +148,7 @@ def test_the_search_space_is_valid_and_holds_the_defaults():
     tune.check_space(tune.SEARCH_SPACE)
     for key, dim in tune.SEARCH_SPACE.items():
         assert dim["why"]
-        default = HYPERPARAMS["tradeoff"]
+        default = HYPERPARAMS["ppo"]["tradeoff"]
         for part in key.split("."):
             default = default[part]
         if dim["kind"] == "categorical":

@@ -1,0 +1,87 @@
+"""RL Baselines3 Zoo configurations of PiezoTail-v0, written from :data:`agents.hyperparams.HYPERPARAMS`.
+
+The package ships one YAML per algorithm and task in ``agents/zoo/`` (``sac_tag.yml``, ...), each with the
+single key ``PiezoTail-v0`` as RL Zoo expects, so that::
+
+    pip install -e ".[zoo]"
+    python -m rl_zoo3.train --algo sac --env PiezoTail-v0 --gym-packages piezotail_env \\
+        -conf agents/zoo/sac_tag.yml
+
+trains with the same settings as ``train.py --algo sac --task tag`` (the task goes in ``env_kwargs``;
+RL Zoo's ``--env-kwargs`` overrides it). ``python -m agents.zoo`` rewrites the files from the data;
+``tests/test_zoo.py`` checks that the shipped files equal what it writes, so they cannot drift.
+
+Translations: ``action_noise`` becomes RL Zoo's ``noise_type`` / ``noise_std``; ``normalize`` stays a
+dict (RL Zoo sets its ``gamma`` from the algorithm's, as ``train.py`` does); ``n_timesteps`` is
+:data:`N_TIMESTEPS` of the task (docs/training.md: the budgets of the learning curves).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from agents.hyperparams import HYPERPARAMS
+
+__all__ = ["ENV_ID", "N_TIMESTEPS", "ZOO_DIR", "main", "write_configs", "zoo_hyperparams", "zoo_yaml"]
+
+ENV_ID = "PiezoTail-v0"
+#: Where the package keeps the files.
+ZOO_DIR = Path(__file__).resolve().parent / "zoo"
+#: Training budget of each task in env steps (flapping cycles), the same for every algorithm.
+N_TIMESTEPS: dict[str, int] = {"tradeoff": 20_000, "thrust_tracking": 20_000, "tag": 20_000}
+
+
+def zoo_hyperparams(algo: str, task: str) -> dict[str, Any]:
+    """RL Zoo's hyperparameters for ``algo`` on ``task`` (the entry under :data:`ENV_ID`)."""
+    hp = copy.deepcopy(HYPERPARAMS[algo][task])
+    out: dict[str, Any] = {"n_timesteps": N_TIMESTEPS[task], "env_kwargs": {"task": task}}
+    noise = hp.pop("action_noise", None)
+    if noise is not None:
+        out["noise_type"] = noise["type"]
+        out["noise_std"] = float(noise["sigma"])
+    out.update(hp)
+    return out
+
+
+def zoo_yaml(algo: str, task: str) -> str:
+    """The YAML text of :func:`zoo_hyperparams` (sorted keys, a header naming its source)."""
+    import yaml
+
+    body = yaml.safe_dump({ENV_ID: zoo_hyperparams(algo, task)}, sort_keys=True, default_flow_style=False)
+    return (f"# RL Baselines3 Zoo settings for {algo} on PiezoTail-v0 task={task}; written by "
+            f"`python -m agents.zoo` from agents/hyperparams.py (do not edit by hand)\n{body}")  # fmt: skip
+
+
+def write_configs(folder: str | Path = ZOO_DIR) -> list[Path]:
+    """Write ``<algo>_<task>.yml`` for every algorithm and task into ``folder``; returns the paths."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for algo, per_task in HYPERPARAMS.items():
+        for task in per_task:
+            path = folder / f"{algo}_{task}.yml"
+            path.write_text(zoo_yaml(algo, task))
+            paths.append(path)
+    return paths
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m agents.zoo [--out DIR]``."""
+    p = argparse.ArgumentParser(
+        prog="python -m agents.zoo",
+        description="Write the RL Baselines3 Zoo YAML files of every algorithm and task from "
+        "agents/hyperparams.py.",
+    )
+    p.add_argument("--out", type=Path, default=ZOO_DIR, help=f"folder for the files (default: {ZOO_DIR})")
+    args = p.parse_args(argv)
+    for path in write_configs(args.out):
+        print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
