@@ -3,9 +3,9 @@
     python -m agents.report runs/eval/tracking_seed*/summary.json --baseline runs/eval/constant/summary.json
 
 Prints a Markdown table: one row per evaluation (mean episode return and physical means over its
-episodes), then the mean over the PPO evaluations with a 95 % confidence interval across seeds
-(Student t, n - 1 degrees of freedom) and, with ``--baseline``, the ratio to each baseline's mean
-return. Used for docs/results.md.
+episodes), then the mean over the policy evaluations with a 95 % confidence interval across seeds
+(Student t with n - 1 degrees of freedom, from :mod:`scipy.stats`) and, with ``--baseline``, the ratio
+to each baseline's mean return. Used for docs/results.md.
 """
 
 from __future__ import annotations
@@ -18,8 +18,6 @@ from pathlib import Path
 
 __all__ = ["t_quantile_975", "summarise", "main"]
 
-# two-sided 95 % Student t quantiles for 1..10 degrees of freedom
-_T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228)
 _COLUMNS = (
     ("mean_thrust_n", "thrust (N)", 1.0),
     ("mean_abs_thrust_error_n", "abs. thrust error (N)", 1.0),
@@ -31,10 +29,12 @@ _COLUMNS = (
 
 
 def t_quantile_975(dof: int) -> float:
-    """The 97.5 % quantile of Student's t with ``dof`` >= 1 degrees of freedom (1.96 beyond 10)."""
+    """The 97.5 % quantile of Student's t with ``dof`` >= 1 degrees of freedom (``scipy.stats.t``)."""
+    from scipy import stats
+
     if dof < 1:
         raise ValueError(f"degrees of freedom must be >= 1, got {dof}")
-    return _T975[dof - 1] if dof <= len(_T975) else 1.96
+    return float(stats.t.ppf(0.975, dof))
 
 
 def summarise(paths: Sequence[Path]) -> tuple[list[dict], float, float]:
@@ -65,7 +65,7 @@ def _table(rows: list[dict]) -> list[str]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m agents.report", description=__doc__.splitlines()[0])
-    p.add_argument("evaluations", nargs="+", type=Path, help="summary.json files of the PPO evaluations")
+    p.add_argument("evaluations", nargs="+", type=Path, help="summary.json files of the policy's evaluations")
     p.add_argument("--baseline", action="append", type=Path, default=[],
                    help="summary.json of a baseline evaluation (repeatable)")  # fmt: skip
     args = p.parse_args(argv)
@@ -76,11 +76,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     base_rows = [summarise([b])[0][0] for b in args.baseline]
     print("\n".join(_table(rows + base_rows)))
     print()
-    print(f"PPO over {len(rows)} evaluation(s): mean return {mean:.1f} +/- {half:.1f} (95 % CI across seeds)")
+    print(f"policy over {len(rows)} evaluation(s): mean return {mean:.1f} +/- {half:.1f} "
+          "(95 % CI across seeds)")  # fmt: skip
     for b in base_rows:
         ratio = mean / b["return"] if b["return"] else float("nan")
         print(f"  vs {b['label']}: {b['return']:.1f} "
-              f"(PPO / baseline = {ratio:.3f}, difference {mean - b['return']:+.1f})")  # fmt: skip
+              f"(policy / baseline = {ratio:.3f}, difference {mean - b['return']:+.1f})")  # fmt: skip
     return 0
 
 

@@ -370,10 +370,13 @@ def test_report_mean_and_confidence_interval_across_seeds(tmp_path, capsys):
         p.write_text(json.dumps({"policy": f"PPO {i}", "aggregate": agg}))
         paths.append(p)
     rows, mean, half = report.summarise(paths)
-    assert mean == pytest.approx(12.0) and half == pytest.approx(4.303 * 2.0 / np.sqrt(3), rel=1e-6)
+    assert mean == pytest.approx(12.0) and half == pytest.approx(4.3027 * 2.0 / np.sqrt(3), rel=1e-4)
+    # the t quantiles of a table (two-sided 95 %), also beyond 10 degrees of freedom
+    for dof, t in ((1, 12.706), (4, 2.776), (11, 2.201), (15, 2.131), (20, 2.086), (60, 2.000)):
+        assert report.t_quantile_975(dof) == pytest.approx(t, abs=6e-4)
     assert report.main([str(p) for p in paths[:2]] + ["--baseline", str(paths[2])]) == 0
     out = capsys.readouterr().out
-    assert "PPO / baseline = 1.000" in out and "| PPO 0 | 10.0 |" in out
+    assert "policy / baseline = 1.000" in out and "| PPO 0 | 10.0 |" in out
     with pytest.raises(SystemExit):
         report.main([str(tmp_path / "missing.json")])
 
@@ -432,3 +435,42 @@ def test_the_rule_baseline_through_the_evaluate_command(tmp_path):
     assert ev.main(["--baseline", "rule", "--task", "tag", "--env-kwargs", *TINY_ENV, "--max-episode-steps",
                     "3", "--episodes", "1", "--out", str(out), "--no-plots"]) == 0  # fmt: skip
     assert json.loads((out / "summary.json").read_text())["policy"] == "rule TagRule"
+
+
+def _fake_run(folder, algo, seed, evals):
+    """A run folder with the files agents.curves reads (run_config.json, the SB3 progress.csv)."""
+    (folder / "logs" / "run_000").mkdir(parents=True)
+    cfg = {"task": "tag", "algo": algo, "seed": seed, "sessions": [{"log_dir": "logs/run_000"}]}
+    (folder / "run_config.json").write_text(json.dumps(cfg))
+    with (folder / "logs" / "run_000" / "progress.csv").open("w") as fh:
+        fh.write("time/total_timesteps,eval/mean_reward\n")
+        for t, r in evals:
+            fh.write(f"{t},{r}\n")
+
+
+def test_learning_curves_average_the_seeds_with_a_t_interval(tmp_path):
+    from agents import curves
+
+    runs = []
+    for seed, (a, b) in enumerate(((1.0, 10.0), (3.0, 14.0), (2.0, 12.0))):
+        runs.append(tmp_path / f"sac{seed}")
+        _fake_run(
+            runs[-1], "sac", seed, [(1000, a), (2000, b), (3000, 0.0)] if seed else [(1000, a), (2000, b)]
+        )
+    runs.append(tmp_path / "td3")
+    _fake_run(runs[-1], "td3", 0, [(1000, -5.0)])
+    out = tmp_path / "curves.csv"
+    assert curves.main([*map(str, runs), "--out", str(out), "--figure", str(tmp_path / "c.png"),
+                        "--reference", "rule=6.4"]) == 0  # fmt: skip
+    with out.open() as fh:
+        rows = list(csv.DictReader(fh))
+    sac = [r for r in rows if r["algo"] == "sac"]
+    assert [int(r["timesteps"]) for r in sac] == [1000, 2000]  # the steps every seed reached
+    assert float(sac[1]["mean_return"]) == pytest.approx(12.0)
+    half = 4.3027 * 2.0 / np.sqrt(3)  # t(0.975, 2) x sd / sqrt(n)
+    assert float(sac[1]["ci95_high"]) - 12.0 == pytest.approx(half, rel=1e-4)
+    (td3,) = [r for r in rows if r["algo"] == "td3"]
+    assert td3["n_seeds"] == "1" and float(td3["ci95_low"]) == float(td3["ci95_high"]) == -5.0
+    assert (tmp_path / "c.png").stat().st_size > 1000
+    with pytest.raises(SystemExit):
+        curves.main([str(tmp_path), "--out", str(out)])  # not a run folder
