@@ -66,6 +66,20 @@ TASK_GAMMA: dict[str, float] = {
     "tag": 0.98,
 }
 
+#: The settings SAC and TD3 share (see the module docstring).
+_OFF_POLICY_COMMON: dict[str, Any] = {
+    "policy": "MlpPolicy",
+    "learning_rate": 3e-4,
+    "buffer_size": 100_000,
+    "learning_starts": 500,
+    "batch_size": 256,
+    "tau": 0.005,
+    "train_freq": 1,
+    "gradient_steps": 2,
+    "policy_kwargs": {"net_arch": [256, 256]},
+    "normalize": _NORMALIZE,
+}
+
 #: The settings of each algorithm that every task shares (see the module docstring).
 _COMMON: dict[str, dict[str, Any]] = {
     "ppo": {
@@ -82,34 +96,13 @@ _COMMON: dict[str, dict[str, Any]] = {
         "policy_kwargs": {"net_arch": {"pi": [64, 64], "vf": [64, 64]}, "log_std_init": -0.5},
         "normalize": _NORMALIZE,
     },
-    "sac": {
-        "policy": "MlpPolicy",
-        "learning_rate": 3e-4,
-        "buffer_size": 100_000,
-        "learning_starts": 500,
-        "batch_size": 256,
-        "tau": 0.005,
-        "train_freq": 1,
-        "gradient_steps": 2,
-        "ent_coef": "auto",
-        "policy_kwargs": {"net_arch": [256, 256]},
-        "normalize": _NORMALIZE,
-    },
+    "sac": {**_OFF_POLICY_COMMON, "ent_coef": "auto"},
     "td3": {
-        "policy": "MlpPolicy",
-        "learning_rate": 3e-4,
-        "buffer_size": 100_000,
-        "learning_starts": 500,
-        "batch_size": 256,
-        "tau": 0.005,
-        "train_freq": 1,
-        "gradient_steps": 2,
+        **_OFF_POLICY_COMMON,
         "policy_delay": 2,
         "target_policy_noise": 0.2,
         "target_noise_clip": 0.5,
         "action_noise": {"type": "normal", "sigma": 0.1},
-        "policy_kwargs": {"net_arch": [256, 256]},
-        "normalize": _NORMALIZE,
     },
 }
 

@@ -20,6 +20,7 @@ from piezotail_env.validation import check_nonnegative, check_range, check_real,
 __all__ = [
     "TASKS",
     "RewardScales",
+    "SegmentedLevel",
     "TagTask",
     "Task",
     "ThrustTrackingTask",
@@ -119,6 +120,36 @@ class Task:
         raise NotImplementedError
 
 
+class SegmentedLevel:
+    """A level drawn uniformly from ``value_range`` and held for a number of steps drawn uniformly
+    from ``segment_steps`` (inclusive), then drawn again: the price of ``tradeoff``, the tag's load.
+
+    :param value_range: (low, high) of the level.
+    :param segment_steps: (low, high) steps per level.
+    """
+
+    def __init__(self, value_range: tuple[float, float], segment_steps: tuple[int, int]) -> None:
+        self.value_range = value_range
+        self.segment_steps = segment_steps
+        self.value = float(value_range[0])
+        self._left = 0
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Draw the first level of an episode."""
+        self._left = 0
+        self._draw(rng)
+
+    def advance(self, rng: np.random.Generator) -> None:
+        """One step on: a new level when the current one's steps are used up."""
+        self._left -= 1
+        self._draw(rng)
+
+    def _draw(self, rng: np.random.Generator) -> None:
+        if self._left <= 0:
+            self.value = float(rng.uniform(*self.value_range))
+            self._left = int(rng.integers(self.segment_steps[0], self.segment_steps[1] + 1))
+
+
 class TradeoffTask(Task):
     """Trade thrust against harvest at a price that changes along the episode.
 
@@ -139,21 +170,18 @@ class TradeoffTask(Task):
 
     def __init__(self, **options: Any) -> None:
         super().__init__(**options)
-        self.price = self.harvest_price_range[0]
-        self._left = 0
+        self._price = SegmentedLevel(self.harvest_price_range, self.demand_segment_steps)
 
     def reset(self, rng):
-        self._left = 0
-        self._next_price(rng)
-
-    def _next_price(self, rng: np.random.Generator) -> None:
-        if self._left <= 0:
-            self.price = float(rng.uniform(*self.harvest_price_range))
-            self._left = int(rng.integers(self.demand_segment_steps[0], self.demand_segment_steps[1] + 1))
+        self._price.reset(rng)
 
     def after_step(self, rng):
-        self._left -= 1
-        self._next_price(rng)
+        self._price.advance(rng)
+
+    @property
+    def price(self) -> float:
+        """The current price (-)."""
+        return self._price.value
 
     def harvest_value(self) -> float:
         """lambda = ``harvest_weight`` x the current price (-)."""
@@ -243,26 +271,23 @@ class TagTask(Task):
     def __init__(self, **options: Any) -> None:
         super().__init__(**options)
         self.energy_j = 0.5 * self.store_capacity_j
-        self.load_w = self.sensor_load_range_w[0]
+        self._load = SegmentedLevel(self.sensor_load_range_w, self.demand_segment_steps)
         self._step_load_w = 0.0  # the load of the last step (info)
-        self._left = 0
         self._uncovered_j = 0.0
 
     def reset(self, rng):
         self.energy_j = float(rng.uniform(*self.INITIAL_CHARGE)) * self.store_capacity_j
-        self._left = 0
         self._uncovered_j = 0.0
-        self._next_load(rng)
+        self._load.reset(rng)
         self._step_load_w = 0.0
 
-    def _next_load(self, rng: np.random.Generator) -> None:
-        if self._left <= 0:
-            self.load_w = float(rng.uniform(*self.sensor_load_range_w))
-            self._left = int(rng.integers(self.demand_segment_steps[0], self.demand_segment_steps[1] + 1))
-
     def after_step(self, rng):
-        self._left -= 1
-        self._next_load(rng)
+        self._load.advance(rng)
+
+    @property
+    def load_w(self) -> float:
+        """The sensor's current load (W)."""
+        return self._load.value
 
     def state_of_charge(self) -> float:
         """E / E_max (-)."""
