@@ -217,26 +217,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--eval-freq",
         type=int_in_range(0, MAX_TIMESTEPS),
-        default=10_000,
+        default=None,
         metavar="N",
-        help="evaluate the deterministic policy every N total steps; 0 disables (default 10000); a new "
-        "best model is committed with its statistics in best/",
+        help="evaluate the deterministic policy every N total steps; 0 disables (default 10000; on "
+        "--resume: the run's); a new best model is committed with its statistics in best/",
     )
     p.add_argument(
         "--eval-episodes",
         type=int_in_range(1, 10**6),
-        default=5,
+        default=None,
         metavar="N",
-        help="episodes per evaluation, >= 1 (default 5)",
+        help="episodes per evaluation, >= 1 (default 5; on --resume: the run's)",
     )
     p.add_argument(
         "--checkpoint-freq",
         type=int_in_range(0, MAX_TIMESTEPS),
-        default=20_000,
+        default=None,
         metavar="N",
         help="commit checkpoints/<algo>_<N>_steps.zip + <algo>_vecnormalize_<N>_steps.pkl (+ "
         "<algo>_replay_buffer_<N>_steps.pkl for sac/td3) + <algo>_<N>_steps.json every N total steps; 0 "
-        "disables (default 20000)",
+        "disables (default 20000; on --resume: the run's)",
     )
     p.add_argument(
         "--resume",
@@ -288,6 +288,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="SB3 verbosity: 0 silent, 1 training tables, 2 debug (default 1)",
     )
     return p
+
+
+def _setting(given: int | None, saved: dict[str, Any], key: str, default: int) -> int:
+    """The command line's value, else the resumed run's, else the default."""
+    if given is not None:
+        return given
+    value = saved.get(key)
+    return int(value) if isinstance(value, int) and not isinstance(value, bool) else default
 
 
 def resolve_settings(args: argparse.Namespace) -> TrainSettings:  # noqa: C901 - one branch per option
@@ -379,8 +387,10 @@ def resolve_settings(args: argparse.Namespace) -> TrainSettings:  # noqa: C901 -
         task=task, timesteps=args.timesteps, n_envs=n_envs, seed=seed, out=out, algo=algo,
         env_id=args.env_id or saved.get("env_id", DEFAULT_ENV_ID), env_kwargs=env_kwargs,
         max_episode_steps=max_steps, hyperparams=hyperparams, hyperparam_overrides=hp_overrides,
-        vec_env=vec_env, eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
-        checkpoint_freq=args.checkpoint_freq, resume=resume, resume_vec_normalize=stats,
+        vec_env=vec_env, eval_freq=_setting(args.eval_freq, saved, "eval_freq", 10_000),
+        eval_episodes=_setting(args.eval_episodes, saved, "eval_episodes", 5),
+        checkpoint_freq=_setting(args.checkpoint_freq, saved, "checkpoint_freq", 20_000),
+        resume=resume, resume_vec_normalize=stats,
         resume_num_timesteps=resume_steps, resume_replay_buffer=replay, clear_out=occupied and not in_place,
         device=args.device,
         torch_threads=args.torch_threads, progress_bar=args.progress_bar, tensorboard=args.tensorboard,
@@ -481,7 +491,8 @@ def _write_run_config(s: TrainSettings, sessions: list[dict], num_timesteps: int
         "task": s.task, "algo": s.algo, "env_id": s.env_id, "env_kwargs": s.env_kwargs,
         "max_episode_steps": s.max_episode_steps,
         "hyperparams": s.hyperparams, "seed": sessions[0]["seed"],
-        "n_envs": s.n_envs, "vec_env": s.vec_env, "num_timesteps": num_timesteps, "status": status,
+        "n_envs": s.n_envs, "vec_env": s.vec_env, "eval_freq": s.eval_freq, "eval_episodes": s.eval_episodes,
+        "checkpoint_freq": s.checkpoint_freq, "num_timesteps": num_timesteps, "status": status,
         "checkpoint_format": CHECKPOINT_FORMAT, "sessions": sessions, "versions": _versions(),
     }  # fmt: skip
     with stopping.critical():

@@ -412,9 +412,10 @@ def test_off_policy_runs_commit_their_replay_buffer_and_resume_from_it(algo, tmp
     assert ckpt.replay_buffer is not None and ckpt.replay_buffer.name == "replay_buffer.pkl"
     periodic = resolve_checkpoint(out / "checkpoints" / f"{algo}_32_steps.zip")
     assert periodic.replay_buffer.name == f"{algo}_replay_buffer_32_steps.pkl"
-    # resume: no --algo needed (the run's), the buffer goes on filling
-    assert tr.main(["--resume", str(out), "--timesteps", "32", "--no-progress-bar", "--verbose", "0",
-                    "--eval-freq", "0", "--checkpoint-freq", "0"]) == 0  # fmt: skip
+    # resume: the run's algorithm and evaluation / checkpoint frequencies; the buffer goes on filling
+    assert tr.main(["--resume", str(out), "--timesteps", "32", "--no-progress-bar", "--verbose", "0"]) == 0
+    assert (out / "checkpoints" / f"{algo}_96_steps.json").is_file()  # every 32 steps, as the run said
+    assert json.loads((out / "run_config.json").read_text())["eval_freq"] == 0
     model = load_model(out / "model.zip")
     assert type(model).__name__ == algo.upper() and model.num_timesteps == 96
     model.load_replay_buffer(str(resolve_checkpoint(out).replay_buffer))
