@@ -44,8 +44,11 @@ def summarise(paths: Sequence[Path]) -> tuple[list[dict], float, float]:
     for p in paths:
         d = json.loads(Path(p).read_text())
         agg = d["aggregate"]
-        rows.append({"label": d.get("model") or d["policy"], "return": agg["return"]["mean"],
-                     **{k: agg[k]["mean"] for k, _, _ in _COLUMNS if k in agg}})  # fmt: skip
+        row = {"label": d.get("model") or d["policy"], "return": agg["return"]["mean"],
+               **{k: agg[k]["mean"] for k, _, _ in _COLUMNS if k in agg}}  # fmt: skip
+        if not agg.get("mean_thrust_demand_n", {}).get("mean"):  # no demand: the "error" is the thrust
+            row.pop("mean_abs_thrust_error_n", None)
+        rows.append(row)
     n = len(rows)
     mean = sum(r["return"] for r in rows) / n
     if n < 2:

@@ -377,6 +377,7 @@ def test_report_mean_and_confidence_interval_across_seeds(tmp_path, capsys):
     assert report.main([str(p) for p in paths[:2]] + ["--baseline", str(paths[2])]) == 0
     out = capsys.readouterr().out
     assert "policy / baseline = 1.000" in out and "| PPO 0 | 10.0 |" in out
+    assert "| 10.0 | 0.1 | - |" in out  # no demand in these evaluations: no thrust error column value
     with pytest.raises(SystemExit):
         report.main([str(tmp_path / "missing.json")])
 
