@@ -63,7 +63,10 @@ class PiezoTailEnv(gym.Env):
 
     A new command is reached smoothly and phase-continuously over ``transition_cycles`` of the new
     period (theta, theta_t, theta_tt stay continuous). One step lasts ``cycles_per_step`` pitch
-    cycles (by phase).
+    cycles (by phase): step n ends where the root's phase reaches 2 pi n ``cycles_per_step`` (after the
+    spin-up), exactly on a variable-step fidelity and to the nearest solver step on a fixed-step one,
+    so that windows never drift off the intended phase; observations 3 and 4 give that intended
+    phase, the same on every fidelity.
 
     ## Observation Space
     ``Box(-10, 10, (14,), float32)``; each entry is scaled to order one and clipped to [-10, 10]:
@@ -71,7 +74,7 @@ class PiezoTailEnv(gym.Env):
     | index | observation | scaling | unit of the raw value |
     |---|---|---|---|
     | 0-2 | current command (theta_0, f, log10 R) | the action map inverted, [-1, 1] | - |
-    | 3, 4 | sin phi, cos phi at the end of the step | - | - |
+    | 3, 4 | sin phi, cos phi of the step's intended end phase (see below) | - | - |
     | 5 | mean thrust over the step | / ``thrust_reference_n`` | N |
     | 6 | lateral force amplitude | / (10 ``thrust_reference_n``) | N |
     | 7 | mean input power (eq. 32) | / (``input_power_scale`` ``power_reference_w``) | W |
@@ -156,6 +159,12 @@ class PiezoTailEnv(gym.Env):
       With a fixed weight the task's optimum was a constant command at the action bounds (a sweep,
       not an RL problem); ``harvest_price_range=(1, 1)`` gives the earlier reward (observation 12 is
       then 1, not 0).
+    * v0, steps end on the intended phase: step n ends where the phase reaches its intended value
+      (before, each step ran ``cycles_per_step`` cycles from where the last one had stopped, so on a
+      fixed-step fidelity the windows drifted by up to half a solver step per step), and
+      observations 3, 4 give the intended phase (before, the solver's phase: (0, 1) to 1e-4 on
+      "accurate" but drifting on "reference", which a policy's observation normalisation,
+      fitted on "accurate", blew up by 300x).
     """
 
     #: render_fps: one frame per env step in real time at the lowest frequency of the default range
@@ -361,6 +370,7 @@ class PiezoTailEnv(gym.Env):
         solver.set_load_resistance(r)
         self._level = solver.reset(0.0)
         self._t = 0.0
+        self._phase_end = 0.0  # the intended phase at the end of the last step (rad)
         self._ctrl = PitchController(0.0, f)
         self._ctrl.command(0.0, math.radians(amp), f, transition_s=max(self.spin_up_cycles, 0.5) * 0.5 / f)
         self._steps = 0
@@ -431,14 +441,18 @@ class PiezoTailEnv(gym.Env):
         return dict.fromkeys(keys, 0.0)
 
     def _advance(self, cycles: float) -> dict:
-        """March the solver until the phase has advanced by 2 pi * cycles; the window's statistics."""
+        """March the solver until the root's phase reaches the step's intended end (the previous one +
+        2 pi * cycles; to the nearest solver step on a fixed-step fidelity, so that windows never
+        drift off it); the window's statistics."""
         solver, ctrl = self._solver, self._ctrl
         dt = solver.dt
-        t_end = ctrl.time_to_phase(self._t, float(ctrl.phase(self._t)) + 2.0 * math.pi * cycles)
+        phase_end = self._phase_end + 2.0 * math.pi * cycles
+        t_end = ctrl.time_to_phase(self._t, phase_end)
         if self._variable_dt:  # cycle_steps(f) steps in every cycle of frequency f
-            f_mean = cycles / (t_end - self._t)
+            window_cycles = (phase_end - float(ctrl.phase(self._t))) / (2.0 * math.pi)
+            f_mean = window_cycles / (t_end - self._t)
             # rounded down: the step never falls below the solver's min_time_step (set at f_max)
-            n = max(1, int(cycles * self.cycle_steps(self.config, f_mean) + 1e-9))
+            n = max(1, int(window_cycles * self.cycle_steps(self.config, f_mean) + 1e-9))
             dt = (t_end - self._t) / n
             solver.set_time_step(dt)  # type: ignore[attr-defined]
         else:
@@ -459,6 +473,7 @@ class PiezoTailEnv(gym.Env):
         stats = window_statistics(window, th, self._level, theta_start, self.config,
                                   solver.load_resistance_ohm, math.radians(self._command[0]))  # fmt: skip
         self._t = float(t[-1])
+        self._phase_end = phase_end
         self._level = Trajectory(**{k: v[-1:] for k, v in vars(window).items()})
         stats["duration_s"] = n * dt
         return stats
@@ -467,7 +482,7 @@ class PiezoTailEnv(gym.Env):
     def _observation(self, st: dict) -> np.ndarray:
         amp, f, r = self._command
         cmd = self.command_to_action(amp, f, r).astype(np.float64)
-        ph = float(self._ctrl.phase(self._t))
+        ph = self._phase_end  # the same on every fidelity (the solver's end is within half a step)
         obs = np.array([
             cmd[0], cmd[1], cmd[2], math.sin(ph), math.cos(ph),
             st["thrust_n"] / self.thrust_reference_n,

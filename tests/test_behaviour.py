@@ -4,9 +4,9 @@ agree with the fixture recorded from the code before the solver seam (tests/fixt
 
 Histories and unchanged summary keys agree to 1e-10 relative. The summary keys whose definition
 the cycle-statistics module settled (docs/model.md, "Cycle statistics") are checked against that
-definition applied to the fixture's own histories, so they too are pinned to round-off. The env's
-amplitudes now include the step's start sample with a parabolic peak refinement: they are checked
-to the refinement's size, and every other observation, reward and info entry to 1e-10.
+definition applied to the fixture's own histories, so they too are pinned to round-off. The env
+episodes were re-recorded after a deliberate change (`make_behaviour.py --episodes-only`): every
+observation (float32), reward and info entry agrees to round-off.
 """
 
 from __future__ import annotations
@@ -28,10 +28,6 @@ REDEFINED = {
     "fluid_power_w", "propulsive_power_w", "harvested_power_w", "voltage_rms_v", "root_power_w",
     "damping_power_w", "energy_balance_residual", "mean_newton_iterations",
 }  # fmt: skip
-# env outputs whose definition gained the start sample and the parabolic refinement
-ENV_AMPLITUDE_INFO = {"lateral_force_amplitude_n", "tip_amplitude_ratio", "te_slope_amplitude_rad"}
-ENV_AMPLITUDE_OBS = (6, 10, 11)
-
 _DATA = np.load(FIXTURE, allow_pickle=False)
 META = json.loads(str(_DATA["__meta__"]))
 CASES = {name: (cfg, f, r, fid) for name, cfg, f, r, fid in run_cases()}
@@ -43,14 +39,6 @@ def _close(a, b, rtol=RTOL, what=""):
     scale = max(float(np.max(np.abs(b))) if b.size else 0.0, 1e-300)
     err = float(np.max(np.abs(a - b))) / scale if b.size else 0.0
     assert err <= rtol, f"{what}: relative difference {err:.3g} > {rtol:g}"
-
-
-def _wider(new, old, what="", slack=1e-12):
-    """The new amplitude sees a superset of the old samples and refines each extreme outward, so it
-    is never smaller; the start sample and the refinement add a few percent at most."""
-    new, old = np.abs(np.asarray(new)), np.abs(np.asarray(old))
-    assert np.all(new >= old * (1.0 - slack) - slack), f"{what}: the refined amplitude is smaller"
-    assert np.all(new <= old * 1.05 + slack), f"{what}: the refined amplitude grew by more than 5 %"
 
 
 def _fixture_summary_by_definition(name: str, cfg) -> dict:
@@ -115,29 +103,16 @@ def test_simulate_outputs_unchanged_whole_matrix(name):
 
 @pytest.mark.parametrize("episode", META["episodes"], ids=lambda e: e["name"])
 def test_env_episodes_unchanged(episode):
+    """The episodes were re-recorded when the env's steps came to end on the intended phase (the
+    env's Version History); every observation, reward and info entry is pinned to round-off."""
     name = episode["name"]
-    skip_obs: tuple[int, ...] = ()
-    if episode["task"] == "tradeoff":
-        # the recorded tradeoff had a fixed harvest weight: a price held at 1; observation 12 is that
-        # price now (it was 0), and info carries it
-        obs, rew, info, keys = env_episode("tradeoff", episode["fidelity"], episode["steps"],
-                                           harvest_price_range=(1.0, 1.0))  # fmt: skip
-        assert np.all(obs[1:, 12] == 1.0) and np.all(info[:, keys.index("harvest_price")] == 1.0)
-        info = np.delete(info, keys.index("harvest_price"), axis=1)
-        keys = [k for k in keys if k != "harvest_price"]
-        skip_obs = (12,)
-    else:
-        obs, rew, info, keys = env_episode(episode["task"], episode["fidelity"], episode["steps"])
+    obs, rew, info, keys = env_episode(episode["task"], episode["fidelity"], episode["steps"])
     assert keys == episode["info_keys"]
-    old_obs = _DATA[f"{name}/obs"]
-    keep = [i for i in range(old_obs.shape[1]) if i not in ENV_AMPLITUDE_OBS + skip_obs]
-    _close(obs[:, keep], old_obs[:, keep], rtol=1e-6, what=f"{name} observations (float32)")
+    _close(obs, _DATA[f"{name}/obs"], rtol=1e-6, what=f"{name} observations (float32)")
     _close(rew, _DATA[f"{name}/reward"], what=f"{name} rewards")
     old_info = _DATA[f"{name}/info"]
     for j, k in enumerate(keys):
-        if k in ENV_AMPLITUDE_INFO:
-            _wider(info[:, j], old_info[:, j], what=f"{name} info {k}")
+        if np.all(np.isnan(old_info[:, j])):
+            assert np.all(np.isnan(info[:, j])), f"{name} info {k}"
         else:
             _close(info[:, j], old_info[:, j], what=f"{name} info {k}")
-    _wider(obs[:, list(ENV_AMPLITUDE_OBS)], old_obs[:, list(ENV_AMPLITUDE_OBS)], slack=1e-6,
-           what=f"{name} amplitude observations")  # fmt: skip

@@ -130,6 +130,31 @@ def test_constant_command_reproduces_simulate(fidelity, rtol):
     )
 
 
+@pytest.mark.parametrize("cycles_per_step", [1.0, 0.75])
+def test_steps_end_on_the_intended_phase_on_every_fidelity(cycles_per_step):
+    """Step n ends where the root's phase reaches 2 pi n cycles_per_step: exactly on the variable-step
+    fidelity, within half a solver step on the fixed-step ones (no drift, at frequencies whose cycle is
+    not a whole number of steps), and observations 3, 4 are that phase on every fidelity."""
+    rng = np.random.default_rng(3)
+    actions = rng.uniform(-1, 1, (12, 3)).astype(np.float32)
+    phases = {}
+    for fidelity in ("accurate", "fast"):
+        env = make(fidelity=fidelity, cycles_per_step=cycles_per_step)
+        env.reset(seed=1, options={"initial_action": actions[0]})
+        seen = []
+        for n, a in enumerate(actions, start=1):
+            obs, *_ = env.step(a)
+            intended = 2 * math.pi * (n * cycles_per_step + env.spin_up_cycles)
+            solver_phase = float(env._ctrl.phase(env._t))
+            half_step = math.pi * float(env._ctrl.frequency(env._t)) * env._solver.dt
+            slack = 1e-9 if fidelity == "accurate" else half_step + 1e-9
+            assert abs(solver_phase - intended) <= slack, (fidelity, n)
+            np.testing.assert_allclose(obs[3:5], [math.sin(intended), math.cos(intended)], atol=1e-6)
+            seen.append(obs[3:5])
+        phases[fidelity] = np.array(seen)
+    np.testing.assert_array_equal(phases["accurate"], phases["fast"])
+
+
 def test_out_of_range_actions_are_clipped():
     env = make()
     assert env.action_to_command(np.array([5.0, -7.0, 2.0])) == pytest.approx((12.0, 2.0, 1e8))
