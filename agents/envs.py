@@ -66,6 +66,7 @@ def make_env(
     max_episode_steps: int | None = None,
     render_mode: str | None = None,
     worker_threads: int = 1,
+    residual_scale: float | None = None,
 ) -> gym.Env:
     """One environment, built with :func:`gymnasium.make`.
 
@@ -77,9 +78,14 @@ def make_env(
         registration's (64 for PiezoTail-v0).
     :param render_mode: None or ``"rgb_array"``.
     :param worker_threads: threads for numba/torch/BLAS when called in a worker process.
+    :param residual_scale: None for the env itself; a number in (0, 2] for the env of a residual
+        policy on the task's rule (:class:`agents.residual.ResidualRuleWrapper`).
     :return: the environment (wrapped by Gymnasium's TimeLimit and checkers).
     :raises ValueError: on an unknown env id or an argument the env rejects (its message names it).
     """
+    from agents.residual import ResidualRuleWrapper, check_residual_scale
+
+    residual_scale = check_residual_scale(residual_scale)
     env_kwargs = dict(env_kwargs or {})
     for reserved in ("task", "render_mode"):
         if reserved in env_kwargs:
@@ -100,11 +106,18 @@ def make_env(
     if max_episode_steps is not None:
         kwargs["max_episode_steps"] = int(max_episode_steps)
     try:
-        return gym.make(env_id, **kwargs)
+        env = gym.make(env_id, **kwargs)
     except TypeError as exc:  # an unknown keyword argument
         raise ValueError(f"cannot make {env_id} with {kwargs}: {_one_line(exc)}") from exc
     except gym.error.Error as exc:  # e.g. a render mode the env does not have
         raise ValueError(f"cannot make {env_id} with {kwargs}: {_one_line(exc)}") from exc
+    if residual_scale is None:
+        return env
+    try:
+        return ResidualRuleWrapper(env, residual_scale)
+    except ValueError:
+        env.close()
+        raise
 
 
 def _one_line(exc: BaseException) -> str:
@@ -139,6 +152,7 @@ def make_vec_env(
     max_episode_steps: int | None = None,
     vec_env: str = "subproc",
     monitor_dir: str | None = None,
+    residual_scale: float | None = None,
 ):
     """``n_envs`` monitored copies of :func:`make_env` in an SB3 VecEnv (no normalisation).
 
@@ -150,6 +164,7 @@ def make_vec_env(
     :param max_episode_steps: see :func:`make_env`.
     :param vec_env: ``"subproc"`` (one process per env) or ``"dummy"`` (all in this process).
     :param monitor_dir: folder for the Monitor CSVs (``<rank>.monitor.csv``), or None.
+    :param residual_scale: see :func:`make_env`.
     :return: the VecEnv.
     """
     from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
@@ -160,7 +175,7 @@ def make_vec_env(
     if vec_env not in ("subproc", "dummy"):
         raise ValueError(f"vec_env must be 'subproc' or 'dummy', got {vec_env!r}")
     kwargs = {"env_id": env_id, "task": task, "env_kwargs": env_kwargs,
-              "max_episode_steps": max_episode_steps}  # fmt: skip
+              "max_episode_steps": max_episode_steps, "residual_scale": residual_scale}  # fmt: skip
     # fail fast here (a clear ValueError) rather than inside a worker
     make_env(**kwargs).close()
     if vec_env == "subproc":

@@ -702,6 +702,8 @@ def _run(args: argparse.Namespace) -> int:  # noqa: C901 - checks first, then th
         "task": args.task or cfg.get("task", "tradeoff"),
         "env_kwargs": deep_merge(cfg.get("env_kwargs", {}), parse_kv_pairs(args.env_kwargs)),
         "max_episode_steps": args.max_episode_steps or cfg.get("max_episode_steps"),
+        # a residual policy acts through its rule; a baseline gives the whole action itself
+        "residual_scale": cfg.get("residual_scale") if args.baseline is None else None,
     }
     env = _make_env_checked(env_args)
     extra: dict[str, Any] = {}

@@ -63,6 +63,7 @@ from agents.cli_utils import (
 )
 from agents.envs import DEFAULT_ENV_ID
 from agents.hyperparams import check_rollout, hyperparams_for, split_hyperparams
+from agents.residual import check_residual_scale
 from piezotail_env.tasks import TASKS
 
 __all__ = ["TrainSettings", "build_parser", "main", "preflight", "resolve_settings", "train"]
@@ -91,6 +92,7 @@ class TrainSettings:
     env_id: str = DEFAULT_ENV_ID
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     max_episode_steps: int | None = None
+    residual_scale: float | None = None
     hyperparams: dict[str, Any] = field(default_factory=dict)
     hyperparam_overrides: dict[str, Any] = field(default_factory=dict)
     vec_env: str = "subproc"
@@ -194,6 +196,16 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="N",
         help="episode length in env steps, 1 to 1e7 (default: the registration's, 64)",
+    )
+    p.add_argument(
+        "--residual-scale",
+        type=float,
+        default=None,
+        metavar="S",
+        help="learn a residual policy on the task's hand-written rule (agents/rules.py): the env's action "
+        "is clip(rule + S * action, -1, 1) and the observation gains the rule's action "
+        "(agents/residual.py); S in (0, 2] (default: none, the policy gives the whole action; on "
+        "--resume: the run's, which cannot change)",
     )
     p.add_argument(
         "--hyperparams",
@@ -383,10 +395,19 @@ def resolve_settings(args: argparse.Namespace) -> TrainSettings:  # noqa: C901 -
     if max_steps is None:
         max_steps = saved.get("max_episode_steps")
     vec_env = args.vec_env or ("subproc" if n_envs > 1 else "dummy")
+    residual = check_residual_scale(args.residual_scale, "--residual-scale")
+    if resume is not None:
+        saved_residual = saved.get("residual_scale")
+        if args.residual_scale is not None and residual != saved_residual:
+            raise ValueError(f"--residual-scale {args.residual_scale} differs from the resumed run's "
+                             f"({saved_residual}); it changes the policy's inputs: start a new "
+                             "run")  # fmt: skip
+        residual = saved_residual
     return TrainSettings(
         task=task, timesteps=args.timesteps, n_envs=n_envs, seed=seed, out=out, algo=algo,
         env_id=args.env_id or saved.get("env_id", DEFAULT_ENV_ID), env_kwargs=env_kwargs,
-        max_episode_steps=max_steps, hyperparams=hyperparams, hyperparam_overrides=hp_overrides,
+        max_episode_steps=max_steps, residual_scale=residual, hyperparams=hyperparams,
+        hyperparam_overrides=hp_overrides,
         vec_env=vec_env, eval_freq=_setting(args.eval_freq, saved, "eval_freq", 10_000),
         eval_episodes=_setting(args.eval_episodes, saved, "eval_episodes", 5),
         checkpoint_freq=_setting(args.checkpoint_freq, saved, "checkpoint_freq", 20_000),
@@ -425,9 +446,11 @@ def preflight(s: TrainSettings) -> None:  # noqa: C901 - one check per setting, 
     except (RuntimeError, TypeError, ValueError):
         raise ValueError(f"--device must be cpu, cuda, cuda:N, mps or auto, got {s.device!r}") from None
     try:
-        env = make_env(s.env_id, s.task, s.env_kwargs, s.max_episode_steps)
+        env = make_env(s.env_id, s.task, s.env_kwargs, s.max_episode_steps, residual_scale=s.residual_scale)
     except ValueError as exc:
         option = "--env-id" if str(exc).startswith("unknown env id") else "--env-kwargs"
+        if "no hand-written rule" in str(exc):
+            option = "--residual-scale"
         raise ValueError(f"{option}: {exc}") from None
     try:
         try:
@@ -489,7 +512,7 @@ def _versions() -> dict[str, str]:
 def _write_run_config(s: TrainSettings, sessions: list[dict], num_timesteps: int, status: str) -> None:
     cfg = {
         "task": s.task, "algo": s.algo, "env_id": s.env_id, "env_kwargs": s.env_kwargs,
-        "max_episode_steps": s.max_episode_steps,
+        "max_episode_steps": s.max_episode_steps, "residual_scale": s.residual_scale,
         "hyperparams": s.hyperparams, "seed": sessions[0]["seed"],
         "n_envs": s.n_envs, "vec_env": s.vec_env, "eval_freq": s.eval_freq, "eval_episodes": s.eval_episodes,
         "checkpoint_freq": s.checkpoint_freq, "num_timesteps": num_timesteps, "status": status,
@@ -572,7 +595,7 @@ def train(s: TrainSettings, callbacks: Sequence[Any] = ()) -> int:  # noqa: C901
     _, _, norm_kwargs = split_hyperparams(s.hyperparams)
     off_policy = s.algo in OFF_POLICY
     env_args = {"env_id": s.env_id, "task": s.task, "env_kwargs": s.env_kwargs,
-                "max_episode_steps": s.max_episode_steps}  # fmt: skip
+                "max_episode_steps": s.max_episode_steps, "residual_scale": s.residual_scale}  # fmt: skip
     venv = eval_venv = None
     try:
         venv = make_vec_env(s.n_envs, s.seed, vec_env=s.vec_env, monitor_dir=str(log_dir / "monitor"),

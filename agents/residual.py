@@ -1,0 +1,99 @@
+"""Residual policies: a learned correction on top of the task's hand-written rule.
+
+The agent's action ``a`` in [-1, 1]^3 is added, times ``residual_scale``, to the action of the task's
+rule (:mod:`agents.rules`) and the sum is clipped to the env's [-1, 1]^3:
+``action = clip(rule(obs) + residual_scale * a, -1, 1)`` (residual policy learning: Silver et al.
+2018, arXiv:1812.06298; Johannink et al. 2019, ICRA). The policy starts where the rule is (a
+deterministic SAC/TD3/PPO policy outputs about zero before it has learned) and explores around it,
+so on a slow simulator it needs far fewer steps to improve on the rule than a policy learning the
+whole map from the observation to the command.
+
+The observation is the env's (14 entries) followed by the rule's action for the next step (3
+entries, in [-1, 1]), since the rule may have a state of its own (the tracking rule's integrator)
+that the env's observation does not show. The physics, rewards and info are the env's, untouched;
+the learned policy is compared with the rule itself on the same episodes (docs/results.md).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from agents.rules import rule_for
+
+__all__ = ["MAX_RESIDUAL_SCALE", "ResidualRuleWrapper", "check_residual_scale"]
+
+#: Largest residual scale: 2 lets the residual reach any action from any rule action.
+MAX_RESIDUAL_SCALE = 2.0
+
+
+def check_residual_scale(value: Any, name: str = "residual_scale") -> float | None:
+    """``value`` as a float in (0, :data:`MAX_RESIDUAL_SCALE`], or None for no residual.
+
+    :raises ValueError: naming ``name`` and the valid range.
+    """
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a number in (0, {MAX_RESIDUAL_SCALE:g}] or None, got {value!r}")
+    v = float(value)
+    if not 0.0 < v <= MAX_RESIDUAL_SCALE:  # NaN fails too
+        raise ValueError(f"{name} must be in (0, {MAX_RESIDUAL_SCALE:g}] (a fraction of the action range "
+                         f"[-1, 1] added to the rule's action), got {value!r}")  # fmt: skip
+    return v
+
+
+class ResidualRuleWrapper(gym.Wrapper):
+    """The env seen by a residual policy: actions are corrections to the task's rule (module docstring).
+
+    :param env: a PiezoTail-v0 env (wrapped or not) whose task has a rule.
+    :param residual_scale: the action's weight against the rule's, in (0, 2].
+    :raises ValueError: for a bad scale, or a task without a rule (naming the tasks that have one).
+    """
+
+    def __init__(self, env: gym.Env, residual_scale: float) -> None:
+        scale = check_residual_scale(residual_scale)
+        if scale is None:
+            raise ValueError("residual_scale must be a number in (0, 2], got None")
+        super().__init__(env)
+        self.residual_scale = scale
+        self.rule = rule_for(env)
+        inner = env.observation_space
+        n_act = int(np.prod(env.action_space.shape))
+        self.observation_space = gym.spaces.Box(
+            low=np.concatenate([inner.low, -np.ones(n_act)]).astype(np.float32),
+            high=np.concatenate([inner.high, np.ones(n_act)]).astype(np.float32),
+            dtype=np.float32,
+        )
+        self._rule_action = np.zeros(n_act)
+
+    def _augment(self, obs: np.ndarray) -> np.ndarray:
+        self._rule_action = np.asarray(self.rule.predict(obs), dtype=np.float64)
+        return np.concatenate([obs, self._rule_action]).astype(np.float32)
+
+    @property
+    def rule_action(self) -> np.ndarray:
+        """The rule's action for the next step (a copy)."""
+        return self._rule_action.copy()
+
+    def combined_action(self, action: Any) -> np.ndarray:
+        """The env's action for the residual ``action``: clip(rule + scale * clip(action), -1, 1).
+        Non-finite entries stay non-finite, so that the env rejects them with its own error."""
+        a = np.asarray(action, dtype=np.float64)
+        return np.clip(self._rule_action + self.residual_scale * np.clip(a, -1.0, 1.0), -1.0, 1.0)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.rule.reset(0 if seed is None else int(seed))
+        return self._augment(obs), info
+
+    def step(self, action):
+        raw = np.asarray(action)
+        if raw.dtype.kind not in "iuf":  # the env's own checks, before anything moves
+            raise ValueError(f"action must be an array of 3 real numbers, got dtype {raw.dtype} ({action!r})")
+        if raw.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {raw.shape}")
+        obs, reward, terminated, truncated, info = self.env.step(self.combined_action(raw))
+        return self._augment(obs), reward, terminated, truncated, info

@@ -1,0 +1,117 @@
+"""Residual policies on the hand-written rules (agents/residual.py): a zero residual is the rule itself,
+step for step; a residual moves the command by its scale, within the action range; the policy sees the
+rule's next action; runs train, resume and evaluate through the env of their run config."""
+
+import json
+
+import numpy as np
+import pytest
+from stable_baselines3.common.env_checker import check_env
+from test_agents import EPISODE, TINY_HP, TINY_OFF_POLICY_HP, tiny_env, train_argv
+
+from agents import evaluate as ev
+from agents import train as tr
+from agents.residual import ResidualRuleWrapper
+from agents.rollout import run_episode
+from agents.rules import rule_for
+
+
+class ZeroPolicy:
+    def predict(self, obs):
+        return np.zeros(3, dtype=np.float32)
+
+
+@pytest.mark.parametrize("task", ["thrust_tracking", "tag", "tradeoff"])
+def test_a_zero_residual_is_the_rule_step_for_step(task):
+    plain, residual = tiny_env(task=task), tiny_env(task=task, residual_scale=0.3)
+    try:
+        by_rule = run_episode(plain, rule_for(plain), seed=11)
+        by_zero = run_episode(residual, ZeroPolicy(), seed=11)
+    finally:
+        plain.close()
+        residual.close()
+    assert len(by_rule.rewards) == len(by_zero.rewards) == EPISODE
+    assert by_zero.rewards == by_rule.rewards  # bit for bit: the same commands, the same physics
+    for a, b in zip(by_rule.steps, by_zero.steps, strict=True):
+        assert a["pitch_amplitude_deg"] == b["pitch_amplitude_deg"] and a["frequency_hz"] == b["frequency_hz"]
+
+
+def test_the_residual_moves_the_command_by_its_scale_and_is_clipped():
+    env = tiny_env(task="tag", residual_scale=0.25)
+    try:
+        wrapper = env
+        while not isinstance(wrapper, ResidualRuleWrapper):
+            wrapper = wrapper.env
+        obs, _ = env.reset(seed=3)
+        rule_action = wrapper.rule_action
+        assert obs.shape == (17,) and np.allclose(obs[14:], rule_action)
+        residual = np.array([1.0, -1.0, 0.4])
+        expected = np.clip(rule_action + 0.25 * residual, -1, 1)
+        np.testing.assert_array_equal(wrapper.combined_action(residual), expected)
+        clipped_first = np.clip(rule_action + 0.25 * np.array([1.0, -1.0, 1.0]), -1, 1)
+        np.testing.assert_array_equal(wrapper.combined_action(10 * residual), clipped_first)
+        _, _, _, _, info = env.step(residual.astype(np.float32))
+        inner = env.unwrapped
+        cmd = inner.action_to_command(expected)
+        assert info["pitch_amplitude_deg"] == pytest.approx(cmd[0])
+        assert info["frequency_hz"] == pytest.approx(cmd[1])
+        assert info["load_resistance_ohm"] == pytest.approx(cmd[2])
+        with pytest.raises(ValueError, match="finite"):
+            env.step(np.array([np.nan, 0, 0], dtype=np.float32))
+        with pytest.raises(ValueError, match="shape"):
+            env.step(np.zeros(2, dtype=np.float32))
+    finally:
+        env.close()
+
+
+def test_the_residual_env_passes_the_sb3_checker():
+    env = tiny_env(task="thrust_tracking", residual_scale=0.5)
+    try:
+        check_env(env, warn=False)
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("bad", [0.0, -0.1, 2.5, float("nan"), "0.3", True])
+def test_bad_residual_scales_name_the_range(bad):
+    with pytest.raises(ValueError, match=r"residual_scale must be"):
+        tiny_env(task="tag", residual_scale=bad)
+
+
+def test_a_task_without_a_rule_cannot_have_a_residual(monkeypatch):
+    import agents.rules as rules
+
+    monkeypatch.setattr(rules, "RULES", {k: v for k, v in rules.RULES.items() if k != "tag"})
+    with pytest.raises(ValueError, match="no hand-written rule"):
+        tiny_env(task="tag", residual_scale=0.3)
+
+
+def test_residual_runs_train_resume_and_evaluate_through_their_run_config(tmp_path, capsys):
+    out = tmp_path / "res"
+    argv = train_argv(out, "--algo", "sac", "--task", "tag", "--residual-scale", "0.3", timesteps=64)
+    i = argv.index("--hyperparams")
+    argv[i + 1 : i + 1 + len(TINY_HP)] = TINY_OFF_POLICY_HP
+    assert tr.main(argv) == 0
+    cfg = json.loads((out / "run_config.json").read_text())
+    assert cfg["residual_scale"] == 0.3
+    # resume keeps it; another scale is refused (it changes the policy's inputs)
+    assert tr.main(["--resume", str(out), "--timesteps", "32", "--no-progress-bar", "--verbose", "0"]) == 0
+    assert json.loads((out / "run_config.json").read_text())["residual_scale"] == 0.3
+    with pytest.raises(SystemExit):
+        tr.main(["--resume", str(out), "--residual-scale", "0.5", "--timesteps", "8", "--verbose", "0"])
+    assert "--residual-scale 0.5 differs" in capsys.readouterr().err
+    # evaluate builds the residual env from the run config; the rule baseline acts on the plain env
+    evaluation = ["--episodes", "1", "--seed", "5", "--no-plots"]
+    assert ev.main([str(out), *evaluation, "--out", str(tmp_path / "e")]) == 0
+    summary = json.loads((tmp_path / "e" / "summary.json").read_text())
+    assert summary["env"]["residual_scale"] == 0.3 and summary["policy"].startswith("SAC")
+    assert ev.main([str(out), "--baseline", "rule", *evaluation, "--out", str(tmp_path / "r")]) == 0
+    assert json.loads((tmp_path / "r" / "summary.json").read_text())["env"]["residual_scale"] is None
+
+
+def test_bad_residual_scale_on_the_command_line_exits_with_a_message(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        tr.main(train_argv(tmp_path / "x", "--task", "tag", "--residual-scale", "3"))
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "--residual-scale must be in (0, 2]" in err and "Traceback" not in err
