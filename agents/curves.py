@@ -42,6 +42,13 @@ def confidence_interval(values: Sequence[float], level: float = 0.95) -> tuple[f
     return mean, mean - half, mean + half
 
 
+def run_label(cfg: dict[str, Any]) -> str:
+    """The algorithm of a run config, with ``+rule(S)`` for a residual policy on the rule (scale S)."""
+    algo = str(cfg.get("algo", "ppo"))
+    scale = cfg.get("residual_scale")
+    return algo if scale is None else f"{algo}+rule({float(scale):g})"
+
+
 def group_curves(run_dirs: Sequence[str | Path]) -> dict[tuple[str, str], list[dict[str, Any]]]:
     """``{(algo, task): [{"run": path, "seed": s, "timesteps": array, "returns": array}, ...]}``."""
     from agents.evaluate import learning_curve
@@ -54,11 +61,17 @@ def group_curves(run_dirs: Sequence[str | Path]) -> dict[tuple[str, str], list[d
         curve = learning_curve(run)
         if curve["eval_returns"].size == 0:
             raise ValueError(f"{run} has no evaluations (train with --eval-freq > 0)")
-        key = (str(cfg.get("algo", "ppo")), str(cfg["task"]))
+        key = (run_label(cfg), str(cfg["task"]))
         groups.setdefault(key, []).append({"run": Path(run), "seed": cfg.get("seed"),
                                            "timesteps": curve["eval_timesteps"],
                                            "returns": curve["eval_returns"]})  # fmt: skip
     return groups
+
+
+def _pretty(label: str) -> str:
+    """``sac`` -> ``SAC``; ``sac+rule(0.3)`` -> ``SAC residual on the rule (0.3)``."""
+    algo, _, rest = label.partition("+rule")
+    return algo.upper() if not rest else f"{algo.upper()} residual on the rule {rest}"
 
 
 def _rows(groups: dict[tuple[str, str], list[dict[str, Any]]]) -> list[dict[str, Any]]:
@@ -102,7 +115,7 @@ def plot_curves(groups: dict[tuple[str, str], list[dict[str, Any]]], path: str |
         sel = [r for r in rows if r["algo"] == algo and r["task"] == task]
         x = np.array([r["timesteps"] for r in sel])
         ax.plot(x, [r["mean_return"] for r in sel], "o-", color=f"C{i}", ms=3,
-                label=f"{algo.upper()} {task} ({sel[0]['n_seeds'] if sel else 0} seeds)")  # fmt: skip
+                label=f"{_pretty(algo)} {task} ({sel[0]['n_seeds'] if sel else 0} seeds)")  # fmt: skip
         ax.fill_between(
             x, [r["ci95_low"] for r in sel], [r["ci95_high"] for r in sel], color=f"C{i}", alpha=0.2
         )

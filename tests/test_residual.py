@@ -115,3 +115,22 @@ def test_bad_residual_scale_on_the_command_line_exits_with_a_message(tmp_path, c
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert "--residual-scale must be in (0, 2]" in err and "Traceback" not in err
+
+
+def test_residual_runs_are_their_own_learning_curve(tmp_path):
+    from agents import curves
+
+    runs = []
+    for name, scale, value in (("plain", None, 1.0), ("res", 0.3, 7.0)):
+        run = tmp_path / name
+        (run / "logs" / "run_000").mkdir(parents=True)
+        cfg = {"task": "tag", "algo": "sac", "seed": 0, "residual_scale": scale,
+               "sessions": [{"log_dir": "logs/run_000"}]}  # fmt: skip
+        (run / "run_config.json").write_text(json.dumps(cfg))
+        (run / "logs" / "run_000" / "progress.csv").write_text(
+            f"time/total_timesteps,eval/mean_reward\n500,{value}\n"
+        )
+        runs.append(run)
+    groups = curves.group_curves(runs)
+    assert set(groups) == {("sac", "tag"), ("sac+rule(0.3)", "tag")}
+    assert groups[("sac+rule(0.3)", "tag")][0]["returns"].tolist() == [7.0]
