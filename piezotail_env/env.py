@@ -226,6 +226,8 @@ class PiezoTailEnv(gym.Env):
             )  # fmt: skip
         self.fidelity = fidelity
         self.base_config = config
+        #: the episode's configuration (the flow speed may be drawn at reset); the base one until then
+        self.config = config
         self.cycles_per_step = float(cycles_per_step)
         self.transition_cycles = float(transition_cycles)
         self.spin_up_cycles = float(spin_up_cycles)

@@ -155,6 +155,13 @@ def test_steps_end_on_the_intended_phase_on_every_fidelity(cycles_per_step):
     np.testing.assert_array_equal(phases["accurate"], phases["fast"])
 
 
+def test_the_reference_scales_are_defined_before_the_first_reset():
+    env = make()
+    c = env.base_config
+    assert env.thrust_reference_n == 0.5 * c.fluid_density * c.freestream_speed_m_s**2 * c.span_m * c.chord_m
+    assert env.power_reference_w == env.thrust_reference_n * c.freestream_speed_m_s
+
+
 def test_out_of_range_actions_are_clipped():
     env = make()
     assert env.action_to_command(np.array([5.0, -7.0, 2.0])) == pytest.approx((12.0, 2.0, 1e8))
