@@ -38,6 +38,9 @@ CYCLES = 70  # about 0.5 s per case on one core
 #: the cases `piezotail sweep --frequencies ... --cycles 70 --fluid none` builds
 CASES = [{"frequency_hz": f, "load_resistance_ohm": 2e4, "pitch_amplitude_deg": 8.0, "cycles": CYCLES,
           "fluid": "none", "wake": "prescribed", "fidelity": "reference"} for f in FREQUENCIES]  # fmt: skip
+#: a longer sweep for the Ctrl-C test: after its first row the rest takes several seconds, so that a
+#: test process starved of CPU (a loaded machine) still interrupts it mid-sweep
+SIGINT_FREQUENCIES = tuple(2.0 + 0.25 * i for i in range(10))
 TINY_ENV = ["config.n_chordwise=4", "config.n_spanwise=4", "config.n_elements=4", "steps_per_cycle=16",
             "spin_up_cycles=0.5", "frequency_range_hz=(12.0,13.0)", "cycles_per_step=0.25"]  # fmt: skip
 GRID = ((3.0, 10.0), (12.5,), (1e3, 3e4))
@@ -87,6 +90,12 @@ def stop_group(proc: subprocess.Popen) -> None:
 def reference():
     """The in-process sweep (one worker, no Dask)."""
     return run_sweep(CASES, workers=1, progress=False)
+
+
+@pytest.fixture(scope="module")
+def sigint_reference():
+    """The in-process sweep of :data:`SIGINT_FREQUENCIES`."""
+    return run_sweep([{**CASES[0], "frequency_hz": f} for f in SIGINT_FREQUENCIES], workers=1, progress=False)
 
 
 @pytest.fixture(scope="module")
@@ -291,7 +300,7 @@ def test_external_cluster_sweep_equals_the_in_process_sweep(external_cluster, re
 
 
 @pytest.mark.parametrize("engine", ["local", "external"])
-def test_sigint_mid_sweep_keeps_the_rows_and_resume_completes(tmp_path, engine, request, reference):
+def test_sigint_mid_sweep_keeps_the_rows_and_resume_completes(tmp_path, engine, request, sigint_reference):
     """`piezotail sweep --workers 2` (its own LocalCluster, whose workers share the command's process
     group) and `--scheduler ADDRESS` (the external cluster)."""
     where = (
@@ -301,7 +310,8 @@ def test_sigint_mid_sweep_keeps_the_rows_and_resume_completes(tmp_path, engine, 
     )
     out = tmp_path / "s.csv"
     journal = tmp_path / "s.csv.partial.jsonl"
-    argv = [sys.executable, "-m", "piezotail_env", "sweep", "--frequencies", ",".join(map(str, FREQUENCIES)),
+    frequencies = ",".join(map(str, SIGINT_FREQUENCIES))
+    argv = [sys.executable, "-m", "piezotail_env", "sweep", "--frequencies", frequencies,
             "--cycles", str(CYCLES), "--fluid", "none", *where, "--out", str(out)]  # fmt: skip
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)  # fmt: skip
@@ -312,15 +322,15 @@ def test_sigint_mid_sweep_keeps_the_rows_and_resume_completes(tmp_path, engine, 
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130 and "Traceback" not in err and "--resume" in err, err
     done = journal_rows(journal)
-    assert 1 <= done < len(CASES) and not out.exists()
+    assert 1 <= done < len(SIGINT_FREQUENCIES) and not out.exists()
     assert group_gone(proc.pid)  # no worker process left behind
     res = subprocess.run([*argv, "--resume"], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     assert not journal.exists()
     with out.open() as fh:
         table = list(csv.DictReader(fh))
-    assert [float(r["frequency_hz"]) for r in table] == list(FREQUENCIES)
-    for row, ref in zip(table, reference, strict=True):
+    assert [float(r["frequency_hz"]) for r in table] == list(SIGINT_FREQUENCIES)
+    for row, ref in zip(table, sigint_reference, strict=True):
         assert float(row["harvested_power_w"]) == ref["summary"]["harvested_power_w"]
         assert float(row["voltage_rms_v"]) == ref["summary"]["voltage_rms_v"]
 
