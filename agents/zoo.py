@@ -8,7 +8,10 @@ single key ``PiezoTail-v0`` as RL Zoo expects, so that::
         -conf agents/zoo/sac_tag.yml
 
 trains with the same settings as ``train.py --algo sac --task tag`` (the task goes in ``env_kwargs``;
-RL Zoo's ``--env-kwargs`` overrides it). ``python -m agents.zoo`` rewrites the files from the data;
+RL Zoo's ``--env-kwargs`` overrides it). The residual policies of :data:`RESIDUAL` have their own
+file, ``<algo>_<task>_residual.yml``, which wraps the env in
+:class:`agents.residual.ResidualRuleWrapper` through RL Zoo's ``env_wrapper`` (as ``train.py
+--residual-scale``). ``python -m agents.zoo`` rewrites the files from the data;
 ``tests/test_zoo.py`` checks that the shipped files equal what it writes, so they cannot drift.
 
 Translations: ``action_noise`` becomes RL Zoo's ``noise_type`` / ``noise_std``; ``normalize`` stays a
@@ -26,19 +29,36 @@ from typing import Any
 
 from agents.hyperparams import HYPERPARAMS
 
-__all__ = ["ENV_ID", "N_TIMESTEPS", "ZOO_DIR", "main", "write_configs", "zoo_hyperparams", "zoo_yaml"]
+__all__ = [
+    "ENV_ID",
+    "N_TIMESTEPS",
+    "RESIDUAL",
+    "ZOO_DIR",
+    "main",
+    "write_configs",
+    "zoo_hyperparams",
+    "zoo_yaml",
+]
 
 ENV_ID = "PiezoTail-v0"
 #: Where the package keeps the files.
 ZOO_DIR = Path(__file__).resolve().parent / "zoo"
 #: Training budget of each task in env steps (flapping cycles), the same for every algorithm.
 N_TIMESTEPS: dict[str, int] = {"tradeoff": 20_000, "thrust_tracking": 20_000, "tag": 20_000}
+#: Residual policies on the rules with a file of their own: (algo, task) -> (residual scale, budget in
+#: env steps); the runs of docs/results.md ("Residual SAC on the rules").
+RESIDUAL: dict[tuple[str, str], tuple[float, int]] = {("sac", "thrust_tracking"): (0.3, 4_000)}
 
 
-def zoo_hyperparams(algo: str, task: str) -> dict[str, Any]:
-    """RL Zoo's hyperparameters for ``algo`` on ``task`` (the entry under :data:`ENV_ID`)."""
+def zoo_hyperparams(algo: str, task: str, residual: bool = False) -> dict[str, Any]:
+    """RL Zoo's hyperparameters for ``algo`` on ``task`` (the entry under :data:`ENV_ID`); with
+    ``residual``, those of its residual policy (:data:`RESIDUAL`)."""
     hp = copy.deepcopy(HYPERPARAMS[algo][task])
     out: dict[str, Any] = {"n_timesteps": N_TIMESTEPS[task], "env_kwargs": {"task": task}}
+    if residual:
+        scale, budget = RESIDUAL[(algo, task)]
+        out["n_timesteps"] = budget
+        out["env_wrapper"] = [{"agents.residual.ResidualRuleWrapper": {"residual_scale": scale}}]
     noise = hp.pop("action_noise", None)
     if noise is not None:
         out["noise_type"] = noise["type"]
@@ -47,12 +67,14 @@ def zoo_hyperparams(algo: str, task: str) -> dict[str, Any]:
     return out
 
 
-def zoo_yaml(algo: str, task: str) -> str:
+def zoo_yaml(algo: str, task: str, residual: bool = False) -> str:
     """The YAML text of :func:`zoo_hyperparams` (sorted keys, a header naming its source)."""
     import yaml
 
-    body = yaml.safe_dump({ENV_ID: zoo_hyperparams(algo, task)}, sort_keys=True, default_flow_style=False)
-    return (f"# RL Baselines3 Zoo settings for {algo} on PiezoTail-v0 task={task}; written by "
+    body = yaml.safe_dump({ENV_ID: zoo_hyperparams(algo, task, residual)}, sort_keys=True,
+                          default_flow_style=False)  # fmt: skip
+    what = f"{algo} residual on the rule" if residual else algo
+    return (f"# RL Baselines3 Zoo settings for {what} on PiezoTail-v0 task={task}; written by "
             f"`python -m agents.zoo` from agents/hyperparams.py (do not edit by hand)\n{body}")  # fmt: skip
 
 
@@ -66,6 +88,10 @@ def write_configs(folder: str | Path = ZOO_DIR) -> list[Path]:
             path = folder / f"{algo}_{task}.yml"
             path.write_text(zoo_yaml(algo, task))
             paths.append(path)
+    for algo, task in RESIDUAL:
+        path = folder / f"{algo}_{task}_residual.yml"
+        path.write_text(zoo_yaml(algo, task, residual=True))
+        paths.append(path)
     return paths
 
 
