@@ -1,0 +1,212 @@
+"""How much better than the hand-written rules any policy can do on `tag` and `tradeoff` (docs/results.md).
+
+``python benchmarks/task_headroom.py [--landscape docs/data/tag_landscape.csv] [--episodes 200]
+[--out docs/data/task_headroom.csv]``
+
+On the quasi-steady surrogate of each task (each step's thrust, input power and harvest are those of
+the steady cycle of its command on the accurate fidelity's landscape, ``benchmarks/tag_landscape.py``;
+the task's schedule, store and reward are the task's own code, :mod:`piezotail_env.tasks`):
+
+* ``tradeoff``: the price is observed one step ahead and the surrogate has no dynamics, so the best
+  gait at each step's price is the optimal policy.
+* ``tag``: an oracle that knows the whole load schedule plans the gaits by dynamic programming over
+  the stored energy (801 levels, linear interpolation, then the plan is replayed through the task's
+  exact store). No policy that sees only the state of charge can do better, up to the energy grid.
+
+Both choose among the landscape's 72 gaits at R_opt plus 13 Hz gaits interpolated every 0.25 deg,
+the amplitudes the rules use. The rules (:mod:`agents.rules`) and the best constant gait run on the
+same seeded surrogate episodes. The surrogate leaves out the transients between gaits (which cost a
+policy that changes gait often), so the gaps are estimates of the headroom, not bounds on the env.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+import numpy as np
+
+import piezotail_env as pt
+from piezotail_env.tasks import RewardScales, TagTask, TradeoffTask
+
+EPISODE_STEPS = 64
+ENERGY_LEVELS = 801
+
+
+def load_gaits(path: Path) -> dict[str, np.ndarray]:
+    """The landscape's gaits plus 13 Hz gaits interpolated in amplitude every 0.25 deg."""
+    with path.open() as fh:
+        rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+    keys = ("pitch_amplitude_deg", "frequency_hz", "thrust_n", "input_power_w", "harvested_power_w")
+    gaits = {k: [r[k] for r in rows] for k in keys}
+    top = sorted((r for r in rows if r["frequency_hz"] == 13.0), key=lambda r: r["pitch_amplitude_deg"])
+    amps = np.array([r["pitch_amplitude_deg"] for r in top])
+    for a in np.arange(amps[0], amps[-1] + 1e-9, 0.25):
+        if np.any(np.isclose(amps, a)):
+            continue
+        gaits["pitch_amplitude_deg"].append(float(a))
+        gaits["frequency_hz"].append(13.0)
+        for k in keys[2:]:
+            gaits[k].append(float(np.interp(a, amps, [r[k] for r in top])))
+    return {k: np.array(v) for k, v in gaits.items()}
+
+
+def scales() -> RewardScales:
+    cfg = pt.TailConfig()
+    t_ref = 0.5 * cfg.fluid_density * cfg.freestream_speed_m_s**2 * cfg.span_m * cfg.chord_m
+    return RewardScales(thrust_n=t_ref, power_w=t_ref * cfg.freestream_speed_m_s, harvest_w=1e-2)
+
+
+def nearest_gait(gaits: dict[str, np.ndarray], amplitude_deg: float, frequency_hz: float) -> int:
+    """Index of the gait closest to a command (the rules' commands are on the gait set)."""
+    d = np.abs(gaits["pitch_amplitude_deg"] - amplitude_deg) + 10.0 * np.abs(
+        gaits["frequency_hz"] - frequency_hz
+    )
+    return int(np.argmin(d))
+
+
+# ---------------------------------------------------------------------------- tradeoff
+def tradeoff_episodes(gaits, episodes: int, s: RewardScales) -> dict[str, np.ndarray]:
+    """Returns per episode of the optimal policy, the price rule and the best constant gait."""
+    swim = gaits["thrust_n"] / s.thrust_n - 0.2 * gaits["input_power_w"] / s.power_w
+    harvest = gaits["harvested_power_w"] / s.harvest_w
+    prices = []
+    for seed in range(episodes):
+        rng, task = np.random.default_rng(seed), TradeoffTask()
+        task.reset(rng)
+        lam = []
+        for _ in range(EPISODE_STEPS):
+            lam.append(task.observation())
+            task.after_step(rng)
+        prices.append(lam)
+    lam = np.array(prices)  # (episodes, steps)
+    reward = swim[None, None, :] + lam[:, :, None] * harvest[None, None, :]  # (episodes, steps, gaits)
+    optimal = reward.max(axis=2).sum(axis=1)
+    constant = reward.sum(axis=1).mean(axis=0)
+    best_c = int(np.argmax(constant))
+
+    def rule_gait(p: float) -> int:
+        if p < 0.015:
+            return nearest_gait(gaits, 10.0, 4.0)
+        return nearest_gait(gaits, min(12.0, max(6.0, 6.0 + 25.0 * (p - 0.04))), 13.0)
+
+    rule = np.array([[reward[e, n, rule_gait(lam[e, n])] for n in range(EPISODE_STEPS)]
+                     for e in range(episodes)])  # fmt: skip
+    return {"optimal": optimal, "rule": rule.sum(axis=1), "best constant": reward[:, :, best_c].sum(axis=1)}
+
+
+# ---------------------------------------------------------------------------- tag
+def _tag_step(task: TagTask, gaits, g: int, s: RewardScales) -> float:
+    stats = {"harvested_power_w": gaits["harvested_power_w"][g], "duration_s": 1.0 / gaits["frequency_hz"][g],
+             "thrust_n": gaits["thrust_n"][g], "input_power_w": gaits["input_power_w"][g]}  # fmt: skip
+    r, _ = task.reward(stats, 0.0, s)
+    return r
+
+
+class TagOracle:
+    """The gaits that maximise the return of a tag episode whose load schedule ``loads`` is known:
+    value tables V[n](E) on :data:`ENERGY_LEVELS` stored-energy levels, by backward induction."""
+
+    def __init__(self, loads: np.ndarray, gaits, task: TagTask, s: RewardScales) -> None:
+        self.loads, self.gaits = loads, gaits
+        self.e_max, self.flat_weight = task.store_capacity_j, task.flat_weight
+        self.levels = np.linspace(0.0, self.e_max, ENERGY_LEVELS)
+        self.dur = 1.0 / gaits["frequency_hz"]
+        self.swim = (task.thrust_weight * gaits["thrust_n"] / s.thrust_n
+                     - task.effort_weight * gaits["input_power_w"] / s.power_w)  # fmt: skip
+        self.values = np.zeros((len(loads) + 1, ENERGY_LEVELS))
+        for n in range(len(loads) - 1, -1, -1):
+            self.values[n] = np.max(self._q(n, self.levels[:, None]), axis=1)
+
+    def _q(self, n: int, energy: np.ndarray) -> np.ndarray:
+        need = self.loads[n] * self.dur
+        e = energy + self.gaits["harvested_power_w"] * self.dur - need
+        uncovered = np.maximum(0.0, -e) / need
+        nxt = np.interp(np.clip(e, 0.0, self.e_max), self.levels, self.values[n + 1])
+        return self.swim - self.flat_weight * uncovered + nxt
+
+    def gait(self, n: int, task: TagTask) -> int:
+        """The gait of step ``n`` from the store's state."""
+        return int(np.argmax(self._q(n, np.array(task.energy_j))))
+
+
+def tag_rule_gait(gaits, n: int, task: TagTask) -> int:
+    """:class:`agents.rules.TagRule` on the gait set."""
+    soc = task.state_of_charge()
+    if soc >= 0.6:
+        return nearest_gait(gaits, 4.0, 7.0)
+    return nearest_gait(gaits, 6.0 + 6.0 * (0.6 - soc) / 0.6, 13.0)
+
+
+def replay_tag(e0: float, loads: np.ndarray, gaits, s: RewardScales, choose) -> float:
+    """The return of one tag episode (initial energy, load schedule) under ``choose(n, task)``."""
+    t = TagTask()
+    t.energy_j = e0
+    total = 0.0
+    for n, load in enumerate(loads):
+        t._load.value = float(load)  # noqa: SLF001 - the episode's recorded schedule
+        total += _tag_step(t, gaits, choose(n, t), s)
+    return total
+
+
+def tag_episodes(gaits, episodes: int, s: RewardScales) -> dict[str, np.ndarray]:
+    """Returns per episode of the oracle plan, the tag rule and the best constant gait."""
+    out: dict[str, list[float]] = {"optimal": [], "rule": []}
+    constants = np.zeros((episodes, gaits["thrust_n"].size))
+    for seed in range(episodes):
+        rng, task = np.random.default_rng(seed), TagTask()
+        task.reset(rng)
+        e0, loads = task.energy_j, []
+        for _ in range(EPISODE_STEPS):
+            loads.append(task.load_w)
+            task.after_step(rng)
+        loads_a = np.array(loads)
+        oracle = TagOracle(loads_a, gaits, task, s)
+        out["optimal"].append(replay_tag(e0, loads_a, gaits, s, oracle.gait))
+        out["rule"].append(replay_tag(e0, loads_a, gaits, s, lambda n, t: tag_rule_gait(gaits, n, t)))
+        for g in range(gaits["thrust_n"].size):
+            constants[seed, g] = replay_tag(e0, loads_a, gaits, s, lambda n, t, g=g: g)
+    best_c = int(np.argmax(constants.mean(axis=0)))
+    return {**{k: np.array(v) for k, v in out.items()}, "best constant": constants[:, best_c]}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument(
+        "--landscape",
+        type=Path,
+        default=Path("docs/data/tag_landscape.csv"),
+        help="the steady landscape CSV of benchmarks/tag_landscape.py (default: %(default)s)",
+    )
+    ap.add_argument(
+        "--episodes", type=int, default=200, help="seeded surrogate episodes (default: %(default)s)"
+    )
+    ap.add_argument("--out", type=Path, default=None, help="CSV of the per-episode returns (optional)")
+    args = ap.parse_args()
+    gaits, s = load_gaits(args.landscape), scales()
+    results = {"tradeoff": tradeoff_episodes(gaits, args.episodes, s),
+               "tag": tag_episodes(gaits, args.episodes, s)}  # fmt: skip
+    rows = []
+    for task, res in results.items():
+        gap = res["optimal"] - res["rule"]
+        below = int(np.sum(gap < 0))  # the tag oracle's energy grid can cost a little on an episode
+        print(f"{task} (mean of {args.episodes} episodes): optimal {res['optimal'].mean():.3f}, rule "
+              f"{res['rule'].mean():.3f}, best constant {res['best constant'].mean():.3f}; optimal - rule "
+              f"{gap.mean():+.3f} ({100 * gap.mean() / abs(res['rule'].mean()):.1f} % of the rule), "
+              f"rule - constant {(res['rule'] - res['best constant']).mean():+.3f}; episodes with the "
+              f"optimum below the rule: {below}")  # fmt: skip
+        for i in range(args.episodes):
+            returns = {f"{k.replace(' ', '_')}_return": float(v[i]) for k, v in res.items()}
+            rows.append({"task": task, "seed": i, **returns})
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        with args.out.open("w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+        print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
