@@ -26,6 +26,8 @@ import pytest
 distributed = pytest.importorskip("distributed")
 psutil = pytest.importorskip("psutil")
 
+from signals import popen_interactive  # noqa: E402
+
 from agents import evaluate as ev  # noqa: E402
 from agents.baselines import grid_search  # noqa: E402
 from agents.cli_utils import parse_kv_pairs  # noqa: E402
@@ -313,8 +315,8 @@ def test_sigint_mid_sweep_keeps_the_rows_and_resume_completes(tmp_path, engine, 
     frequencies = ",".join(map(str, SIGINT_FREQUENCIES))
     argv = [sys.executable, "-m", "piezotail_env", "sweep", "--frequencies", frequencies,
             "--cycles", str(CYCLES), "--fluid", "none", *where, "--out", str(out)]  # fmt: skip
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)  # fmt: skip
+    proc = popen_interactive(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             start_new_session=True)  # fmt: skip
     deadline = time.time() + 120
     while time.time() < deadline and journal_rows(journal) < 1 and proc.poll() is None:
         time.sleep(0.02)

@@ -122,11 +122,13 @@ def test_ctrl_c_mid_sweep_keeps_the_finished_rows_and_resume_completes(tmp_path)
     import sys
     import time
 
+    from signals import popen_interactive
+
     out = tmp_path / "s.csv"
     freqs = ",".join(str(f) for f in (2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5))
     argv = [sys.executable, "-m", "piezotail_env", "sweep", "--frequencies", freqs, "--cycles", "40",
             "--fluid", "none", "--workers", "1", "--out", str(out)]  # fmt: skip
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = popen_interactive(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     journal = tmp_path / "s.csv.partial.jsonl"
     deadline = time.time() + 120
     while time.time() < deadline and (not journal.exists() or len(journal.read_text().splitlines()) < 3):
