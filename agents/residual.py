@@ -54,11 +54,10 @@ class ResidualRuleWrapper(gym.Wrapper):
     """
 
     def __init__(self, env: gym.Env, residual_scale: float) -> None:
-        scale = check_residual_scale(residual_scale)
-        if scale is None:
-            raise ValueError("residual_scale must be a number in (0, 2], got None")
+        if residual_scale is None:
+            raise ValueError(f"residual_scale must be a number in (0, {MAX_RESIDUAL_SCALE:g}], got None")
         super().__init__(env)
-        self.residual_scale = scale
+        self.residual_scale = check_residual_scale(residual_scale)
         self.rule = rule_for(env)
         inner = env.observation_space
         n_act = int(np.prod(env.action_space.shape))
@@ -80,8 +79,10 @@ class ResidualRuleWrapper(gym.Wrapper):
 
     def combined_action(self, action: Any) -> np.ndarray:
         """The env's action for the residual ``action``: clip(rule + scale * clip(action), -1, 1).
-        Non-finite entries stay non-finite, so that the env rejects them with its own error."""
-        a = np.asarray(action, dtype=np.float64)
+
+        :raises ValueError: for an action the env itself would reject (its own check and message).
+        """
+        a = self.env.unwrapped.validate_action(action)
         return np.clip(self._rule_action + self.residual_scale * np.clip(a, -1.0, 1.0), -1.0, 1.0)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -90,10 +91,5 @@ class ResidualRuleWrapper(gym.Wrapper):
         return self._augment(obs), info
 
     def step(self, action):
-        raw = np.asarray(action)
-        if raw.dtype.kind not in "iuf":  # the env's own checks, before anything moves
-            raise ValueError(f"action must be an array of 3 real numbers, got dtype {raw.dtype} ({action!r})")
-        if raw.shape != self.action_space.shape:
-            raise ValueError(f"action must have shape {self.action_space.shape}, got {raw.shape}")
-        obs, reward, terminated, truncated, info = self.env.step(self.combined_action(raw))
+        obs, reward, terminated, truncated, info = self.env.step(self.combined_action(action))
         return self._augment(obs), reward, terminated, truncated, info

@@ -64,6 +64,7 @@ from agents.cli_utils import (
 from agents.envs import DEFAULT_ENV_ID
 from agents.hyperparams import check_rollout, hyperparams_for, split_hyperparams
 from agents.residual import check_residual_scale
+from agents.rules import RULES
 from piezotail_env.tasks import TASKS
 
 __all__ = ["TrainSettings", "build_parser", "main", "preflight", "resolve_settings", "train"]
@@ -396,6 +397,9 @@ def resolve_settings(args: argparse.Namespace) -> TrainSettings:  # noqa: C901 -
         max_steps = saved.get("max_episode_steps")
     vec_env = args.vec_env or ("subproc" if n_envs > 1 else "dummy")
     residual = check_residual_scale(args.residual_scale, "--residual-scale")
+    if residual is not None and task not in RULES:
+        raise ValueError(f"--residual-scale: the task {task!r} has no hand-written rule to correct "
+                         f"(the rules: {sorted(RULES)})")  # fmt: skip
     if resume is not None:
         saved_residual = saved.get("residual_scale")
         if args.residual_scale is not None and residual != saved_residual:
@@ -449,8 +453,6 @@ def preflight(s: TrainSettings) -> None:  # noqa: C901 - one check per setting, 
         env = make_env(s.env_id, s.task, s.env_kwargs, s.max_episode_steps, residual_scale=s.residual_scale)
     except ValueError as exc:
         option = "--env-id" if str(exc).startswith("unknown env id") else "--env-kwargs"
-        if "no hand-written rule" in str(exc):
-            option = "--residual-scale"
         raise ValueError(f"{option}: {exc}") from None
     try:
         try:

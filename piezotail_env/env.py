@@ -364,7 +364,7 @@ class PiezoTailEnv(gym.Env):
         self.config = cfg
         solver = self._make_solver(cfg)
         if "initial_action" in options:
-            a0 = self._validate_action(options["initial_action"])
+            a0 = self.validate_action(options["initial_action"])
         else:
             a0 = rng.uniform(-1.0, 1.0, size=3)
         amp, f, r = self.action_to_command(a0)
@@ -393,7 +393,9 @@ class PiezoTailEnv(gym.Env):
         """Current thrust demand of the task as a thrust coefficient (0 if it has none)."""
         return self.task.demand_coefficient()
 
-    def _validate_action(self, action) -> np.ndarray:
+    def validate_action(self, action) -> np.ndarray:
+        """``action`` as a float64 array of shape (3,), or ValueError naming what is wrong (dtype,
+        shape, a non-finite entry); out-of-range values are left to :meth:`action_to_command`."""
         raw = np.asarray(action)
         if raw.dtype.kind not in "iuf":  # not bool, complex, strings or objects
             raise ValueError(f"action must be an array of 3 real numbers, got dtype {raw.dtype} ({action!r})")
@@ -407,7 +409,7 @@ class PiezoTailEnv(gym.Env):
     def step(self, action):
         if self._failed is None:
             raise RuntimeError("PiezoTailEnv: call reset() before step()")
-        a = self._validate_action(action)
+        a = self.validate_action(action)
         if self._failed:  # the solver failed (in the spin-up): end the episode, training goes on
             stats = {**self._zero_stats(), "solver_failed": True,
                      "failure_reason": "the solver failed earlier in this episode"}  # fmt: skip

@@ -134,3 +134,12 @@ def test_residual_runs_are_their_own_learning_curve(tmp_path):
     groups = curves.group_curves(runs)
     assert set(groups) == {("sac", "tag"), ("sac+rule(0.3)", "tag")}
     assert groups[("sac+rule(0.3)", "tag")][0]["returns"].tolist() == [7.0]
+
+
+def test_train_py_refuses_a_residual_for_a_task_without_a_rule(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(tr, "RULES", {})
+    with pytest.raises(SystemExit) as exc:
+        tr.main(train_argv(tmp_path / "x", "--task", "tag", "--residual-scale", "0.3"))
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "--residual-scale: the task 'tag' has no hand-written rule" in err and "Traceback" not in err
