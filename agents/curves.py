@@ -43,10 +43,16 @@ def confidence_interval(values: Sequence[float], level: float = 0.95) -> tuple[f
 
 
 def run_label(cfg: dict[str, Any]) -> str:
-    """The algorithm of a run config, with ``+rule(S)`` for a residual policy on the rule (scale S)."""
-    algo = str(cfg.get("algo", "ppo"))
+    """The algorithm of a run config, with ``+rule(S)`` for a residual policy on the rule (scale S) and
+    ``+stack(K)`` for a policy that sees the latest K observations."""
+    label = str(cfg.get("algo", "ppo"))
     scale = cfg.get("residual_scale")
-    return algo if scale is None else f"{algo}+rule({float(scale):g})"
+    if scale is not None:
+        label += f"+rule({float(scale):g})"
+    frames = cfg.get("frame_stack", 1)
+    if frames not in (None, 1):
+        label += f"+stack({int(frames)})"
+    return label
 
 
 def group_curves(run_dirs: Sequence[str | Path]) -> dict[tuple[str, str], list[dict[str, Any]]]:

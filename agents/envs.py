@@ -20,12 +20,38 @@ import threading
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 
-__all__ = ["DEFAULT_ENV_ID", "THREAD_ENV_VARS", "limit_threads", "make_env", "make_vec_env"]
+__all__ = [
+    "DEFAULT_ENV_ID",
+    "MAX_FRAME_STACK",
+    "THREAD_ENV_VARS",
+    "check_frame_stack",
+    "limit_threads",
+    "make_env",
+    "make_vec_env",
+]
 
 DEFAULT_ENV_ID = "PiezoTail-v0"
 #: Environment variables that cap the thread pools of numba and the BLAS/OpenMP libraries.
 THREAD_ENV_VARS = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+#: Most observations a policy may see at once (``frame_stack``): 16 steps span a load or demand
+#: segment of the tasks (6-16 steps).
+MAX_FRAME_STACK = 16
+
+
+def check_frame_stack(value: Any, name: str = "frame_stack") -> int:
+    """``value`` as an integer in [1, :data:`MAX_FRAME_STACK`] (1: the current observation only).
+
+    :raises ValueError: naming ``name`` and the valid range.
+    """
+    if value is None:
+        return 1
+    integer = isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+    if not integer or not 1 <= value <= MAX_FRAME_STACK:
+        raise ValueError(f"{name} must be an integer in [1, {MAX_FRAME_STACK}] (the number of the latest "
+                         f"observations the policy sees), got {value!r}")  # fmt: skip
+    return int(value)
 
 
 def limit_threads(n: int = 1) -> None:
@@ -67,6 +93,7 @@ def make_env(
     render_mode: str | None = None,
     worker_threads: int = 1,
     residual_scale: float | None = None,
+    frame_stack: int = 1,
 ) -> gym.Env:
     """One environment, built with :func:`gymnasium.make`.
 
@@ -80,12 +107,18 @@ def make_env(
     :param worker_threads: threads for numba/torch/BLAS when called in a worker process.
     :param residual_scale: None for the env itself; a number in (0, 2] for the env of a residual
         policy on the task's rule (:class:`agents.residual.ResidualRuleWrapper`).
+    :param frame_stack: the policy sees its env's latest ``frame_stack`` observations (residual
+        ones, for a residual policy), oldest first, flattened into one vector
+        (:class:`gymnasium.wrappers.FrameStackObservation`, the reset observation repeated before
+        the first step): a memory of ``frame_stack - 1`` steps, e.g. to infer the tag's hidden load
+        from the change of its store. 1 (default): the current observation only.
     :return: the environment (wrapped by Gymnasium's TimeLimit and checkers).
     :raises ValueError: on an unknown env id or an argument the env rejects (its message names it).
     """
-    from agents.residual import ResidualRuleWrapper, check_residual_scale
+    from agents.residual import check_residual_scale
 
     residual_scale = check_residual_scale(residual_scale)
+    frame_stack = check_frame_stack(frame_stack)
     env_kwargs = dict(env_kwargs or {})
     for reserved in ("task", "render_mode"):
         if reserved in env_kwargs:
@@ -111,13 +144,22 @@ def make_env(
         raise ValueError(f"cannot make {env_id} with {kwargs}: {_one_line(exc)}") from exc
     except gym.error.Error as exc:  # e.g. a render mode the env does not have
         raise ValueError(f"cannot make {env_id} with {kwargs}: {_one_line(exc)}") from exc
-    if residual_scale is None:
-        return env
+    return _wrap(env, residual_scale, frame_stack)
+
+
+def _wrap(env: gym.Env, residual_scale: float | None, frame_stack: int) -> gym.Env:
+    """The agent's view of ``env``: a residual on the task's rule, then the frame stack."""
+    from agents.residual import ResidualRuleWrapper
+
     try:
-        return ResidualRuleWrapper(env, residual_scale)
+        if residual_scale is not None:
+            env = ResidualRuleWrapper(env, residual_scale)
     except ValueError:
         env.close()
         raise
+    if frame_stack > 1:
+        env = gym.wrappers.FlattenObservation(gym.wrappers.FrameStackObservation(env, frame_stack))
+    return env
 
 
 def _one_line(exc: BaseException) -> str:
@@ -153,6 +195,7 @@ def make_vec_env(
     vec_env: str = "subproc",
     monitor_dir: str | None = None,
     residual_scale: float | None = None,
+    frame_stack: int = 1,
 ):
     """``n_envs`` monitored copies of :func:`make_env` in an SB3 VecEnv (no normalisation).
 
@@ -165,6 +208,7 @@ def make_vec_env(
     :param vec_env: ``"subproc"`` (one process per env) or ``"dummy"`` (all in this process).
     :param monitor_dir: folder for the Monitor CSVs (``<rank>.monitor.csv``), or None.
     :param residual_scale: see :func:`make_env`.
+    :param frame_stack: see :func:`make_env`.
     :return: the VecEnv.
     """
     from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
@@ -175,7 +219,8 @@ def make_vec_env(
     if vec_env not in ("subproc", "dummy"):
         raise ValueError(f"vec_env must be 'subproc' or 'dummy', got {vec_env!r}")
     kwargs = {"env_id": env_id, "task": task, "env_kwargs": env_kwargs,
-              "max_episode_steps": max_episode_steps, "residual_scale": residual_scale}  # fmt: skip
+              "max_episode_steps": max_episode_steps, "residual_scale": residual_scale,
+              "frame_stack": frame_stack}  # fmt: skip
     # fail fast here (a clear ValueError) rather than inside a worker
     make_env(**kwargs).close()
     if vec_env == "subproc":

@@ -704,6 +704,7 @@ def _run(args: argparse.Namespace) -> int:  # noqa: C901 - checks first, then th
         "max_episode_steps": args.max_episode_steps or cfg.get("max_episode_steps"),
         # a residual policy acts through its rule; a baseline gives the whole action itself
         "residual_scale": cfg.get("residual_scale") if args.baseline is None else None,
+        "frame_stack": cfg.get("frame_stack", 1) if args.baseline is None else 1,
     }
     env = _make_env_checked(env_args)
     extra: dict[str, Any] = {}

@@ -61,7 +61,7 @@ TASK_GAMMA: dict[str, float] = {
     "tradeoff": 0.95,
     "thrust_tracking": 0.95,
     # the store carries the consequences of a gait for the next steps: a segment of the hidden load
-    # lasts 6-16 steps and the 20 mJ store drains in 5-20 steps at a 30 mW load, so the horizon
+    # lasts 6-16 steps and the 40 mJ store drains in 7-13 steps at a 40 mW load, so the horizon
     # must span a few segments (1 / (1 - gamma) = 50 steps, most of a 64-step episode)
     "tag": 0.98,
 }

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["RULES", "PriceRule", "TagRule", "TrackingRule", "rule_for"]
+__all__ = ["RULES", "PriceRule", "TagRule", "TrackingRule", "rule_for", "tag_gait"]
 
 #: Observation indices the rules read (the env docstring's table).
 _OBS_THRUST = 5
@@ -88,34 +88,45 @@ class TrackingRule:
         return self.env.command_to_action(self.amplitude_deg, self.frequency_hz, r_opt)
 
 
+def tag_gait(soc: float, soc_full: float = 0.9, soc_low: float = 0.3) -> tuple[float, float]:
+    """The gait of :class:`TagRule` at a state of charge ``soc``: (theta_0 in deg, f in Hz)."""
+    if soc >= soc_full:
+        return 4.0, 7.0
+    return 6.0 + 4.0 * max(0.0, soc_low - soc) / soc_low, 13.0
+
+
 class TagRule:
     """A gait by the state of charge (``tag``).
 
-    At a state of charge of ``soc_high`` or more, the efficient gait, 4 deg at 7 Hz (swim reward
-    T/T_ref - 0.2 P_in/P_ref = +0.138, within 0.006 of the landscape's best, harvesting 4.4 mW);
-    below it, 13 Hz with the amplitude rising linearly from 6 deg at ``soc_high`` to 12 deg at an
-    empty store (the harvest grows with the amplitude at the top frequency, 15 mW to 51 mW, at a
-    falling swim reward, +0.12 to -0.48). R = R_opt(f) throughout. Observation 12 (2 SoC - 1).
+    At a state of charge of ``soc_full`` or more, the efficient gait, 4 deg at 7 Hz (swim reward
+    T/T_ref - 0.2 P_in/P_ref = +0.139, within 0.006 of the landscape's best, harvesting 4.4 mW: a
+    nearly full store has little room to bank more). Below it, 13 Hz, where the harvest grows with
+    the amplitude: 6 deg (14.6 mW, the knee of the landscape's harvest cost: swim reward +0.124,
+    within 0.015 of the best) while the store holds ``soc_low`` or more, the amplitude then rising
+    linearly to 10 deg (36.8 mW, swim reward -0.14) at an empty store, since the flat penalty (2 per
+    uncovered load) outweighs the swim reward lost. R = R_opt(f) throughout. Observation 12
+    (2 SoC - 1). The loads the rule cannot see range over 2-40 mW, so it reacts to a load only
+    once the store shows it (docs/tasks.md).
 
     :param env: the PiezoTail-v0 env (wrapped or not) whose action map the rule uses.
+    :param soc_full: the state of charge from which the rule swims efficiently, in (0, 1].
+    :param soc_low: the state of charge below which the amplitude rises, in (0, ``soc_full``].
     """
 
-    def __init__(self, env, soc_high: float = 0.6) -> None:
+    def __init__(self, env, soc_full: float = 0.9, soc_low: float = 0.3) -> None:
         self.env = env.unwrapped
-        if not 0.0 < soc_high <= 1.0:
-            raise ValueError(f"soc_high must be in (0, 1], got {soc_high!r}")
-        self.soc_high = float(soc_high)
+        if not 0.0 < soc_full <= 1.0:
+            raise ValueError(f"soc_full must be in (0, 1], got {soc_full!r}")
+        if not 0.0 < soc_low <= soc_full:
+            raise ValueError(f"soc_low must be in (0, soc_full = {soc_full}], got {soc_low!r}")
+        self.soc_full, self.soc_low = float(soc_full), float(soc_low)
 
     def reset(self, seed: int) -> None:
         """Nothing to reset (the rule has no state of its own)."""
 
     def predict(self, obs: np.ndarray) -> np.ndarray:
         """The action for the next step (float32)."""
-        soc = 0.5 * (float(obs[_OBS_TASK]) + 1.0)
-        if soc >= self.soc_high:
-            amp, f = 4.0, 7.0
-        else:
-            amp, f = 6.0 + 6.0 * (self.soc_high - soc) / self.soc_high, 13.0
+        amp, f = tag_gait(0.5 * (float(obs[_OBS_TASK]) + 1.0), self.soc_full, self.soc_low)
         return self.env.command_to_action(amp, f, self.env.base_config.optimal_resistance_ohm(f))
 
 

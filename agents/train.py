@@ -61,7 +61,7 @@ from agents.cli_utils import (
     one_line,
     parse_kv_pairs,
 )
-from agents.envs import DEFAULT_ENV_ID
+from agents.envs import DEFAULT_ENV_ID, MAX_FRAME_STACK
 from agents.hyperparams import check_rollout, hyperparams_for, split_hyperparams
 from agents.residual import check_residual_scale
 from agents.rules import RULES
@@ -94,6 +94,7 @@ class TrainSettings:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     max_episode_steps: int | None = None
     residual_scale: float | None = None
+    frame_stack: int = 1
     hyperparams: dict[str, Any] = field(default_factory=dict)
     hyperparam_overrides: dict[str, Any] = field(default_factory=dict)
     vec_env: str = "subproc"
@@ -207,6 +208,16 @@ def build_parser() -> argparse.ArgumentParser:
         "is clip(rule + S * action, -1, 1) and the observation gains the rule's action "
         "(agents/residual.py); S in (0, 2] (default: none, the policy gives the whole action; on "
         "--resume: the run's, which cannot change)",
+    )
+    p.add_argument(
+        "--frame-stack",
+        type=int_in_range(1, MAX_FRAME_STACK),
+        default=None,
+        metavar="K",
+        help="the policy sees the latest K observations, oldest first (a memory of K - 1 steps: e.g. the "
+        "change of the tag's store, which reveals its hidden load); K in "
+        f"[1, {MAX_FRAME_STACK}] (default: 1, the current observation; on --resume: the run's, which "
+        "cannot change)",
     )
     p.add_argument(
         "--hyperparams",
@@ -407,10 +418,16 @@ def resolve_settings(args: argparse.Namespace) -> TrainSettings:  # noqa: C901 -
                              f"({saved_residual}); it changes the policy's inputs: start a new "
                              "run")  # fmt: skip
         residual = saved_residual
+    frames = saved.get("frame_stack", 1) if resume is not None else 1
+    if args.frame_stack is not None:
+        if resume is not None and args.frame_stack != frames:
+            raise ValueError(f"--frame-stack {args.frame_stack} differs from the resumed run's ({frames}); "
+                             "it changes the policy's inputs: start a new run")  # fmt: skip
+        frames = args.frame_stack
     return TrainSettings(
         task=task, timesteps=args.timesteps, n_envs=n_envs, seed=seed, out=out, algo=algo,
         env_id=args.env_id or saved.get("env_id", DEFAULT_ENV_ID), env_kwargs=env_kwargs,
-        max_episode_steps=max_steps, residual_scale=residual, hyperparams=hyperparams,
+        max_episode_steps=max_steps, residual_scale=residual, frame_stack=frames, hyperparams=hyperparams,
         hyperparam_overrides=hp_overrides,
         vec_env=vec_env, eval_freq=_setting(args.eval_freq, saved, "eval_freq", 10_000),
         eval_episodes=_setting(args.eval_episodes, saved, "eval_episodes", 5),
@@ -450,7 +467,8 @@ def preflight(s: TrainSettings) -> None:  # noqa: C901 - one check per setting, 
     except (RuntimeError, TypeError, ValueError):
         raise ValueError(f"--device must be cpu, cuda, cuda:N, mps or auto, got {s.device!r}") from None
     try:
-        env = make_env(s.env_id, s.task, s.env_kwargs, s.max_episode_steps, residual_scale=s.residual_scale)
+        env = make_env(s.env_id, s.task, s.env_kwargs, s.max_episode_steps, residual_scale=s.residual_scale,
+                       frame_stack=s.frame_stack)  # fmt: skip
     except ValueError as exc:
         option = "--env-id" if str(exc).startswith("unknown env id") else "--env-kwargs"
         raise ValueError(f"{option}: {exc}") from None
@@ -515,7 +533,7 @@ def _write_run_config(s: TrainSettings, sessions: list[dict], num_timesteps: int
     cfg = {
         "task": s.task, "algo": s.algo, "env_id": s.env_id, "env_kwargs": s.env_kwargs,
         "max_episode_steps": s.max_episode_steps, "residual_scale": s.residual_scale,
-        "hyperparams": s.hyperparams, "seed": sessions[0]["seed"],
+        "frame_stack": s.frame_stack, "hyperparams": s.hyperparams, "seed": sessions[0]["seed"],
         "n_envs": s.n_envs, "vec_env": s.vec_env, "eval_freq": s.eval_freq, "eval_episodes": s.eval_episodes,
         "checkpoint_freq": s.checkpoint_freq, "num_timesteps": num_timesteps, "status": status,
         "checkpoint_format": CHECKPOINT_FORMAT, "sessions": sessions, "versions": _versions(),
@@ -597,7 +615,8 @@ def train(s: TrainSettings, callbacks: Sequence[Any] = ()) -> int:  # noqa: C901
     _, _, norm_kwargs = split_hyperparams(s.hyperparams)
     off_policy = s.algo in OFF_POLICY
     env_args = {"env_id": s.env_id, "task": s.task, "env_kwargs": s.env_kwargs,
-                "max_episode_steps": s.max_episode_steps, "residual_scale": s.residual_scale}  # fmt: skip
+                "max_episode_steps": s.max_episode_steps, "residual_scale": s.residual_scale,
+                "frame_stack": s.frame_stack}  # fmt: skip
     venv = eval_venv = None
     try:
         venv = make_vec_env(s.n_envs, s.seed, vec_env=s.vec_env, monitor_dir=str(log_dir / "monitor"),

@@ -12,6 +12,8 @@ the task's schedule, store and reward are the task's own code, :mod:`piezotail_e
 * ``tag``: an oracle that knows the whole load schedule plans the gaits by dynamic programming over
   the stored energy (801 levels, linear interpolation, then the plan is replayed through the task's
   exact store). No policy that sees only the state of charge can do better, up to the energy grid.
+  The load-aware policy (:class:`TagLoadAware`) knows the current load and how long it has held, not
+  the future ones: what a policy with a memory of the store's changes could reach.
 
 Both choose among the landscape's 72 gaits at R_opt plus 13 Hz gaits interpolated every 0.25 deg,
 the amplitudes the rules use. The rules (:mod:`agents.rules`) and the best constant gait run on the
@@ -28,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 import piezotail_env as pt
+from agents.rules import tag_gait
 from piezotail_env.tasks import RewardScales, TagTask, TradeoffTask
 
 EPISODE_STEPS = 64
@@ -131,12 +134,107 @@ class TagOracle:
         return int(np.argmax(self._q(n, np.array(task.energy_j))))
 
 
+class TagLoadAware:
+    """The best causal policy that knows the sensor's current load and how many steps it has held,
+    but not the future loads: value tables V[n](E, P_s, age) by backward induction over the load
+    process of :class:`~piezotail_env.tasks.SegmentedLevel` (a level held for L steps, L uniform in
+    ``demand_segment_steps``, then redrawn uniformly from ``sensor_load_range_w``).
+
+    A policy that sees only the state of charge and the harvest can infer the load from one step's
+    change of the store (exactly, unless the store is full or flat) and the age from when the
+    inferred load last changed, so this bounds what a policy with a memory can reach; the
+    clairvoyant :class:`TagOracle` bounds every policy.
+
+    :param load_levels: the load grid (linear interpolation between its levels; the expectation over
+        a new level is the trapezoid rule on it).
+    """
+
+    def __init__(self, gaits, task: TagTask, s: RewardScales, steps: int = EPISODE_STEPS,
+                 energy_levels: int = 401, load_levels: int = 11) -> None:  # fmt: skip
+        self.gaits, self.e_max, self.flat_weight = gaits, task.store_capacity_j, task.flat_weight
+        self.energy = np.linspace(0.0, self.e_max, energy_levels)
+        self.loads = np.linspace(*task.sensor_load_range_w, load_levels)
+        w = np.ones(load_levels)
+        w[[0, -1]] = 0.5
+        self.new_weights = w / w.sum()
+        lo, hi = task.demand_segment_steps
+        self.max_age = hi
+        ages = np.arange(hi + 1)
+        #: hazard[a]: probability that a level in its a-th step is redrawn for the next step
+        self.hazard = np.where(ages >= lo, 1.0 / np.maximum(hi - ages + 1, 1), 0.0)
+        self.dur = 1.0 / gaits["frequency_hz"]
+        self.swim = (task.thrust_weight * gaits["thrust_n"] / s.thrust_n
+                     - task.effort_weight * gaits["input_power_w"] / s.power_w)  # fmt: skip
+        # values[n][:, l, a]: the value of step n's state (E, load level l, age a), a in 1..max_age
+        self.values = np.zeros((steps + 1, energy_levels, load_levels, hi + 1))
+        for n in range(steps - 1, -1, -1):
+            for li, load in enumerate(self.loads):
+                for a in range(1, hi + 1):
+                    self.values[n, :, li, a] = np.max(self._q(n, self.energy[:, None], load, a), axis=1)
+
+    def _interp(self, n: int, energy: np.ndarray, table: np.ndarray) -> np.ndarray:
+        return np.interp(np.clip(energy, 0.0, self.e_max), self.energy, table)
+
+    def _q(self, n: int, energy: np.ndarray, load: float, age: int) -> np.ndarray:
+        need = load * self.dur
+        e = energy + self.gaits["harvested_power_w"] * self.dur - need
+        uncovered = np.maximum(0.0, -e) / need
+        nxt = self.values[n + 1]
+        h = self.hazard[age]
+        new = self._interp(n, e, nxt[:, :, 1] @ self.new_weights) if h > 0.0 else 0.0
+        same = 0.0
+        if h < 1.0:
+            i = int(np.clip(np.searchsorted(self.loads, load) - 1, 0, self.loads.size - 2))
+            t = (load - self.loads[i]) / (self.loads[i + 1] - self.loads[i])
+            same = self._interp(n, e, (1.0 - t) * nxt[:, i, age + 1] + t * nxt[:, i + 1, age + 1])
+        return self.swim - self.flat_weight * uncovered + h * new + (1.0 - h) * same
+
+    def gait(self, n: int, task: TagTask, age: int) -> int:
+        """The gait of step ``n`` from the store, the current load and its age (steps held)."""
+        return int(np.argmax(self._q(n, np.array(task.energy_j), task.load_w, age)))
+
+
 def tag_rule_gait(gaits, n: int, task: TagTask) -> int:
     """:class:`agents.rules.TagRule` on the gait set."""
-    soc = task.state_of_charge()
-    if soc >= 0.6:
-        return nearest_gait(gaits, 4.0, 7.0)
-    return nearest_gait(gaits, 6.0 + 6.0 * (0.6 - soc) / 0.6, 13.0)
+    return nearest_gait(gaits, *tag_gait(task.state_of_charge()))
+
+
+#: the gaits a state-of-charge table chooses from: the efficient swims and the 13 Hz harvests
+TABLE_GAITS = ((4.0, 7.0), (4.0, 9.0), (4.0, 13.0), (5.0, 13.0), (6.0, 13.0), (7.0, 13.0), (8.0, 13.0),
+               (9.0, 13.0), (10.0, 13.0), (11.0, 13.0), (12.0, 13.0))  # fmt: skip
+
+
+def table_policy(table: list[int]):
+    """The chooser of a state-of-charge table: bin b = floor(SoC * bins) takes gait ``table[b]``."""
+    bins = len(table)
+    return lambda n, t: table[min(bins - 1, int(t.state_of_charge() * bins))]
+
+
+def best_soc_table(episodes, gaits, s: RewardScales, bins: int = 10, sweeps: int = 3) -> list[int]:
+    """The best policy of the state of charge alone that coordinate ascent finds: a gait (of
+    :data:`TABLE_GAITS`) per state-of-charge bin, chosen bin by bin to maximise the mean return of
+    ``episodes`` ((initial energy, load schedule) pairs), until no bin can change for the better
+    or after ``sweeps`` sweeps. It is fitted on those episodes, so its return there is an
+    optimistic estimate for a policy without memory (up to the local optimum)."""
+    candidates = [nearest_gait(gaits, a, f) for a, f in TABLE_GAITS]
+
+    def score(table: list[int]) -> float:
+        choose = table_policy(table)
+        return float(np.mean([replay_tag(e0, loads, gaits, s, choose) for e0, loads in episodes]))
+
+    table = [nearest_gait(gaits, 6.0, 13.0)] * bins
+    best = score(table)
+    for _ in range(sweeps):
+        improved = False
+        for b in range(bins):
+            for c in candidates:
+                trial = [*table[:b], c, *table[b + 1 :]]
+                value = score(trial)
+                if value > best + 1e-12:
+                    best, table, improved = value, trial, True
+        if not improved:  # no single bin can change for the better: a local optimum
+            break
+    return table
 
 
 def replay_tag(e0: float, loads: np.ndarray, gaits, s: RewardScales, choose) -> float:
@@ -150,10 +248,15 @@ def replay_tag(e0: float, loads: np.ndarray, gaits, s: RewardScales, choose) -> 
     return total
 
 
-def tag_episodes(gaits, episodes: int, s: RewardScales) -> dict[str, np.ndarray]:
-    """Returns per episode of the oracle plan, the tag rule and the best constant gait."""
-    out: dict[str, list[float]] = {"optimal": [], "rule": []}
+def tag_episodes(gaits, episodes: int, s: RewardScales, energy_levels: int = 401,
+                 load_levels: int = 11, table_sweeps: int = 3) -> dict[str, np.ndarray]:  # fmt: skip
+    """Returns per episode of the oracle plan, the load-aware policy, the best state-of-charge table
+    (fitted on the same episodes), the tag rule and the best constant gait (``energy_levels`` and
+    ``load_levels``: the load-aware policy's grids; ``table_sweeps``: the table's coordinate ascent)."""
+    out: dict[str, list[float]] = {"optimal": [], "load aware": [], "rule": []}
+    aware = TagLoadAware(gaits, TagTask(), s, energy_levels=energy_levels, load_levels=load_levels)
     constants = np.zeros((episodes, gaits["thrust_n"].size))
+    recorded = []
     for seed in range(episodes):
         rng, task = np.random.default_rng(seed), TagTask()
         task.reset(rng)
@@ -162,11 +265,21 @@ def tag_episodes(gaits, episodes: int, s: RewardScales) -> dict[str, np.ndarray]
             loads.append(task.load_w)
             task.after_step(rng)
         loads_a = np.array(loads)
+        recorded.append((e0, loads_a))
         oracle = TagOracle(loads_a, gaits, task, s)
         out["optimal"].append(replay_tag(e0, loads_a, gaits, s, oracle.gait))
+        ages = np.ones(EPISODE_STEPS, dtype=int)
+        for n in range(1, EPISODE_STEPS):
+            ages[n] = ages[n - 1] + 1 if loads_a[n] == loads_a[n - 1] else 1
+        aware_choice = lambda n, t, a=ages: aware.gait(n, t, a[n])  # noqa: E731
+        out["load aware"].append(replay_tag(e0, loads_a, gaits, s, aware_choice))
         out["rule"].append(replay_tag(e0, loads_a, gaits, s, lambda n, t: tag_rule_gait(gaits, n, t)))
         for g in range(gaits["thrust_n"].size):
             constants[seed, g] = replay_tag(e0, loads_a, gaits, s, lambda n, t, g=g: g)
+    table = best_soc_table(recorded, gaits, s, sweeps=table_sweeps)
+    out["soc table"] = [replay_tag(e0, loads, gaits, s, table_policy(table)) for e0, loads in recorded]
+    names = (f"{gaits['pitch_amplitude_deg'][g]:g} deg {gaits['frequency_hz'][g]:g} Hz" for g in table)
+    print(f"tag: the best state-of-charge table (SoC bins of 0.1, lowest first): {', '.join(names)}")
     best_c = int(np.argmax(constants.mean(axis=0)))
     return {**{k: np.array(v) for k, v in out.items()}, "best constant": constants[:, best_c]}
 
@@ -191,8 +304,8 @@ def main() -> None:
     for task, res in results.items():
         gap = res["optimal"] - res["rule"]
         below = int(np.sum(gap < 0))  # the tag oracle's energy grid can cost a little on an episode
-        print(f"{task} (mean of {args.episodes} episodes): optimal {res['optimal'].mean():.3f}, rule "
-              f"{res['rule'].mean():.3f}, best constant {res['best constant'].mean():.3f}; optimal - rule "
+        means = ", ".join(f"{k} {v.mean():.3f}" for k, v in res.items())
+        print(f"{task} (mean of {args.episodes} episodes): {means}; optimal - rule "
               f"{gap.mean():+.3f} ({100 * gap.mean() / abs(res['rule'].mean()):.1f} % of the rule), "
               f"rule - constant {(res['rule'] - res['best constant']).mean():+.3f}; episodes with the "
               f"optimum below the rule: {below}")  # fmt: skip

@@ -131,8 +131,8 @@ class PiezoTailEnv(gym.Env):
     fidelities, per cycle at the highest frequency, a fixed step), the
     action ranges above, ``thrust_weight`` (1.0), ``harvest_weight`` (1.0), ``effort_weight`` (0.2),
     ``tracking_weight`` (4.0), ``thrust_demand_range`` ((0.1, 0.8), thrust coefficients),
-    ``demand_segment_steps`` ((6, 16)), ``store_capacity_j`` (0.02), ``sensor_load_range_w``
-    ((0.005, 0.03)), ``flat_weight`` (2.0), ``harvest_price_range`` ((0.0, 0.3)), ``flow_speed_range``
+    ``demand_segment_steps`` ((6, 16)), ``store_capacity_j`` (0.04), ``sensor_load_range_w``
+    ((0.002, 0.04)), ``flat_weight`` (2.0), ``harvest_price_range`` ((0.0, 0.3)), ``flow_speed_range``
     (None = the config's U_inf),
     ``harvest_reference_w`` (1e-2), ``input_power_scale`` (5.0), ``failure_penalty`` (10.0),
     ``render_mode`` (None; "rgb_array": ``render()`` returns the current frame; "rgb_array_list":
@@ -165,6 +165,12 @@ class PiezoTailEnv(gym.Env):
       observations 3, 4 give the intended phase (before, the solver's phase: (0, 1) to 1e-4 on
       "accurate" but drifting on "reference", which a policy's observation normalisation,
       fitted on "accurate", blew up by 300x).
+    * v0, ``tag`` redesigned: a 40 mJ store and a 2-40 mW load (were 20 mJ, 5-30 mW). With the
+      narrower range one gait (6 deg, 13 Hz, whose 15 mW harvest is near the mean load) served
+      every load, so knowing the hidden load was worth 8 % of the return; over 2-40 mW the gait
+      depends on the load, and a policy that infers it can gain about 15 % over the best policy of
+      the state of charge alone (benchmarks/task_headroom.py). ``store_capacity_j=0.02,
+      sensor_load_range_w=(0.005, 0.03)`` give the earlier task.
     """
 
     #: render_fps: one frame per env step in real time at the lowest frequency of the default range
@@ -190,8 +196,8 @@ class PiezoTailEnv(gym.Env):
         tracking_weight: float = 4.0,
         thrust_demand_range: tuple[float, float] = (0.1, 0.8),
         demand_segment_steps: tuple[int, int] = (6, 16),
-        store_capacity_j: float = 0.02,
-        sensor_load_range_w: tuple[float, float] = (0.005, 0.03),
+        store_capacity_j: float = 0.04,
+        sensor_load_range_w: tuple[float, float] = (0.002, 0.04),
         flat_weight: float = 2.0,
         harvest_price_range: tuple[float, float] = (0.0, 0.3),
         flow_speed_range: tuple[float, float] | None = None,

@@ -67,8 +67,8 @@ class Task:
         tracking_weight: float = 4.0,
         thrust_demand_range: tuple[float, float] = (0.1, 0.8),
         demand_segment_steps: tuple[int, int] = (6, 16),
-        store_capacity_j: float = 0.02,
-        sensor_load_range_w: tuple[float, float] = (0.005, 0.03),
+        store_capacity_j: float = 0.04,
+        sensor_load_range_w: tuple[float, float] = (0.002, 0.04),
         flat_weight: float = 2.0,
         harvest_price_range: tuple[float, float] = (0.0, 0.3),
     ) -> None:
@@ -256,11 +256,14 @@ class TagTask(Task):
     ``thrust_weight T/T_ref - effort_weight P_in/P_ref - flat_weight u``. Observation 12 is
     2 E / E_max - 1; an episode starts at a state of charge drawn from [0.3, 0.7].
 
-    Defaults: a 20 mJ store (a 40 mF supercapacitor between 1.0 and 1.4 V holds 19 mJ) and a
-    5-30 mW load (an acoustic tag's transmitter duty): the paper's tail harvests 2-15 mW at the
-    gaits that swim most efficiently (4-6 deg, 7-13 Hz on the accurate fidelity) and up to 51 mW
-    at 12 deg, 13 Hz, where T/T_ref - 0.2 P_in/P_ref falls from +0.14 to -0.47, so covering the
-    load costs swimming reward and the store decides how much to pay when (docs/tasks.md).
+    Defaults: a 40 mJ store (an 80 mF supercapacitor between 1.0 and 1.4 V holds 38 mJ) and a
+    2-40 mW load (an acoustic tag from listening to transmitting): the paper's tail harvests 2-15 mW
+    at the gaits that swim most efficiently (4-6 deg, 7-13 Hz on the accurate fidelity) and up to
+    51 mW at 12 deg, 13 Hz, where T/T_ref - 0.2 P_in/P_ref falls from +0.14 to -0.47, so covering
+    the load costs swimming reward and the store decides how much to pay when. The load's range
+    spans that whole range of harvests, so the gait a load calls for depends on the load: a policy
+    that infers it (from one step's change of the store and the observed harvest) can gain about
+    15 % over the best policy of the state of charge alone (docs/tasks.md).
     """
 
     name = "tag"

@@ -38,13 +38,17 @@ def test_the_tag_rule_swims_efficiently_when_full_and_harvests_harder_as_the_sto
     env = gym.make("PiezoTail-v0", task="tag", **SMALL)
     base = env.unwrapped
     rule = TagRule(env)
-    amp, f, _ = base.action_to_command(rule.predict(_obs(task_obs=0.5)))  # SoC 0.75
+    amp, f, _ = base.action_to_command(rule.predict(_obs(task_obs=0.9)))  # SoC 0.95
     assert (amp, f) == pytest.approx((4.0, 7.0), rel=1e-5)
-    amps = [base.action_to_command(rule.predict(_obs(task_obs=2 * soc - 1)))[0] for soc in (0.59, 0.3, 0.0)]
-    assert amps[0] < amps[1] < amps[2] == pytest.approx(12.0, rel=1e-5)
+    gaits = [base.action_to_command(rule.predict(_obs(task_obs=2 * soc - 1)))[:2] for soc in (0.85, 0.3)]
+    assert gaits == [pytest.approx((6.0, 13.0), rel=1e-5)] * 2  # the harvest's knee, until the store runs low
+    amps = [base.action_to_command(rule.predict(_obs(task_obs=2 * soc - 1)))[0] for soc in (0.29, 0.15, 0.0)]
+    assert 6.0 < amps[0] < amps[1] < amps[2] == pytest.approx(10.0, rel=1e-5)
     assert base.action_to_command(rule.predict(_obs(task_obs=-1.0)))[1] == pytest.approx(13.0, rel=1e-5)
-    with pytest.raises(ValueError, match="soc_high"):
-        TagRule(env, soc_high=0.0)
+    with pytest.raises(ValueError, match="soc_full"):
+        TagRule(env, soc_full=0.0)
+    with pytest.raises(ValueError, match="soc_low"):
+        TagRule(env, soc_low=0.95)
 
 
 def test_the_price_rule_swims_efficiently_at_no_price_and_harvests_harder_as_it_rises():

@@ -42,6 +42,46 @@ def test_the_tag_oracle_equals_the_best_of_every_gait_sequence(seed):
 
 def test_on_the_surrogate_the_optima_are_never_below_the_rules():
     gaits, s = th.load_gaits(ROOT / "docs" / "data" / "tag_landscape.csv"), th.scales()
-    for res in (th.tradeoff_episodes(gaits, 3, s), th.tag_episodes(gaits, 2, s)):
+    for res in (th.tradeoff_episodes(gaits, 3, s), th.tag_episodes(gaits, 2, s, 101, 5)):
         assert np.all(res["optimal"] >= res["rule"] - 1e-9)
         assert np.all(res["optimal"] >= res["best constant"] - 1e-9)
+
+
+def test_knowing_the_current_load_is_knowing_them_all_when_the_load_never_changes():
+    """With a single load level the future loads are the current one: the load-aware policy's
+    dynamic programme (over the load process) finds the clairvoyant oracle's return."""
+    task, s = TagTask(sensor_load_range_w=(0.02, 0.02 + 1e-9)), th.scales()
+    loads = np.full(6, 0.02)
+    aware = th.TagLoadAware(GAITS, task, s, steps=loads.size, energy_levels=801, load_levels=2)
+    oracle = th.TagOracle(loads, GAITS, task, s)
+    for e0 in (0.05, 0.4, 0.9):
+        e0 *= task.store_capacity_j
+        planned = th.replay_tag(e0, loads, GAITS, s, oracle.gait)
+        ages = np.arange(1, loads.size + 1)
+        causal = th.replay_tag(e0, loads, GAITS, s, lambda n, t, a=ages: aware.gait(n, t, a[n]))
+        assert causal == pytest.approx(planned, abs=2e-3)
+
+
+def test_on_the_surrogate_the_load_aware_policy_lies_between_the_rule_and_the_oracle():
+    gaits, s = th.load_gaits(ROOT / "docs" / "data" / "tag_landscape.csv"), th.scales()
+    res = th.tag_episodes(gaits, 2, s, 101, 5)
+    assert np.all(res["load aware"] <= res["optimal"] + 5e-2)  # the energy grids differ
+    assert np.all(res["load aware"] >= res["rule"])
+
+
+def test_the_state_of_charge_table_is_a_local_optimum_no_single_bin_can_improve():
+    task, s = TagTask(), th.scales()
+    rng = np.random.default_rng(7)
+    episodes = [(float(rng.uniform(0.1, 0.9)) * task.store_capacity_j, rng.uniform(0.002, 0.04, 12))
+                for _ in range(4)]  # fmt: skip
+    table = th.best_soc_table(episodes, GAITS, s, bins=4, sweeps=50)
+
+    def score(t):
+        return np.mean([th.replay_tag(e0, loads, GAITS, s, th.table_policy(t)) for e0, loads in episodes])
+
+    best = score(table)
+    for b in range(4):
+        for g in range(3):
+            assert score([*table[:b], g, *table[b + 1 :]]) <= best + 1e-12
+    start = th.nearest_gait(GAITS, 6.0, 13.0)  # the ascent starts from the 6 deg, 13 Hz gait everywhere
+    assert best >= score([start] * 4)
