@@ -11,7 +11,7 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback
 
 from agents import stopping
 from agents.checkpoints import BEST_MODEL, VEC_NORMALIZE, atomic_write_bytes, commit_checkpoint
@@ -20,6 +20,7 @@ __all__ = [
     "PHYSICS_KEYS",
     "AtomicCheckpointCallback",
     "CommitBestCallback",
+    "FixedEpisodesEvalCallback",
     "PhysicsLoggerCallback",
     "SaveVecNormalizeCallback",
     "StoppableCallbackList",
@@ -154,6 +155,27 @@ class CommitBestCallback(BaseCallback):
             commit_checkpoint(self.save_dir, self.model, vec_normalize, model_name=BEST_MODEL,
                               stats_name=VEC_NORMALIZE)  # fmt: skip
         return True
+
+
+class FixedEpisodesEvalCallback(EvalCallback):
+    """SB3's ``EvalCallback`` whose every evaluation runs the same episodes: the evaluation env is
+    reseeded with ``validation_seed`` before each one (its first episode starts from that seed, the
+    next ones from the env's generator after it, as in SB3's own evaluation). Without it each
+    evaluation continues the generator and sees new episodes, so the curve's changes mix learning
+    with the episodes' luck.
+
+    :param validation_seed: the seed of every evaluation's first episode.
+    Other arguments: those of :class:`stable_baselines3.common.callbacks.EvalCallback`.
+    """
+
+    def __init__(self, *args, validation_seed: int, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.validation_seed = int(validation_seed)
+
+    def _on_step(self) -> bool:
+        if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+            self.eval_env.seed(self.validation_seed)
+        return super()._on_step()
 
 
 class SaveVecNormalizeCallback(BaseCallback):

@@ -1,11 +1,11 @@
 """Train PPO, SAC or TD3 on PiezoTail-v0 (``python train.py ...`` or ``python -m agents.train ...``).
 
 A thin layer over Stable-Baselines3: SB3's ``PPO``, ``SAC`` or ``TD3`` (``--algo``; ``"MlpPolicy"``) on a
-``SubprocVecEnv`` (one
-numba/torch thread per worker) wrapped in ``VecNormalize``, with ``EvalCallback``, periodic checkpoints
-(with the normalisation statistics), SB3's CSV logger (and TensorBoard when it is installed), a progress
-bar, and resume from any checkpoint. ``python train.py --help`` explains every flag; docs/training.md
-explains the outputs.
+``SubprocVecEnv`` (one numba/torch thread per worker) wrapped in ``VecNormalize``, with ``EvalCallback``
+(the same validation episodes at every evaluation), periodic checkpoints (with the normalisation
+statistics), SB3's CSV logger (and TensorBoard when it is installed), a progress bar, and resume
+from any checkpoint. ``python train.py --help`` explains every flag; docs/training.md explains the
+outputs.
 
 Robustness:
 
@@ -593,13 +593,13 @@ def train(s: TrainSettings, callbacks: Sequence[Any] = ()) -> int:  # noqa: C901
         consistent checkpoint is committed either way).
     """
     import torch
-    from stable_baselines3.common.callbacks import EvalCallback
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.vec_env import VecNormalize
 
     from agents.callbacks import (
         AtomicCheckpointCallback,
         CommitBestCallback,
+        FixedEpisodesEvalCallback,
         PhysicsLoggerCallback,
         StoppableCallbackList,
         TqdmProgressCallback,
@@ -651,10 +651,11 @@ def train(s: TrainSettings, callbacks: Sequence[Any] = ()) -> int:  # noqa: C901
                 norm_reward=False, norm_obs=norm_kwargs.get("norm_obs", True),
                 clip_obs=norm_kwargs.get("clip_obs", 10.0),
             )  # fmt: skip
-            cbs.append(EvalCallback(
+            cbs.append(FixedEpisodesEvalCallback(
                 eval_venv, n_eval_episodes=s.eval_episodes, eval_freq=max(s.eval_freq // s.n_envs, 1),
                 log_path=str(log_dir / "eval"), best_model_save_path=None, deterministic=True,
                 callback_on_new_best=CommitBestCallback(s.out / "best"), verbose=s.verbose,
+                validation_seed=s.seed + 10_000,
             ))  # fmt: skip
         use_rich = s.progress_bar and importlib.util.find_spec("rich") is not None
         if s.progress_bar and not use_rich:
