@@ -322,6 +322,18 @@ def _setting(given: int | None, saved: dict[str, Any], key: str, default: int) -
     return int(value) if isinstance(value, int) and not isinstance(value, bool) else default
 
 
+def _kept_on_resume(option: str, given: Any, value: Any, saved: Any) -> Any:
+    """The resumed run's value of a setting that shapes the policy's inputs; ``value`` (``given`` as
+    checked) must equal it when the option is given.
+
+    :raises ValueError: naming the option, when the command line asks for another value.
+    """
+    if given is not None and value != saved:
+        raise ValueError(f"{option} {given} differs from the resumed run's ({saved}); it changes the "
+                         "policy's inputs: start a new run")  # fmt: skip
+    return saved
+
+
 def resolve_settings(args: argparse.Namespace) -> TrainSettings:  # noqa: C901 - one branch per option
     """Settings from parsed arguments (and the resumed run's configuration).
 
@@ -411,19 +423,11 @@ def resolve_settings(args: argparse.Namespace) -> TrainSettings:  # noqa: C901 -
     if residual is not None and task not in RULES:
         raise ValueError(f"--residual-scale: the task {task!r} has no hand-written rule to correct "
                          f"(the rules: {sorted(RULES)})")  # fmt: skip
+    frames = args.frame_stack if args.frame_stack is not None else 1
     if resume is not None:
-        saved_residual = saved.get("residual_scale")
-        if args.residual_scale is not None and residual != saved_residual:
-            raise ValueError(f"--residual-scale {args.residual_scale} differs from the resumed run's "
-                             f"({saved_residual}); it changes the policy's inputs: start a new "
-                             "run")  # fmt: skip
-        residual = saved_residual
-    frames = saved.get("frame_stack", 1) if resume is not None else 1
-    if args.frame_stack is not None:
-        if resume is not None and args.frame_stack != frames:
-            raise ValueError(f"--frame-stack {args.frame_stack} differs from the resumed run's ({frames}); "
-                             "it changes the policy's inputs: start a new run")  # fmt: skip
-        frames = args.frame_stack
+        residual = _kept_on_resume("--residual-scale", args.residual_scale, residual,
+                                   saved.get("residual_scale"))  # fmt: skip
+        frames = _kept_on_resume("--frame-stack", args.frame_stack, frames, saved.get("frame_stack", 1))
     return TrainSettings(
         task=task, timesteps=args.timesteps, n_envs=n_envs, seed=seed, out=out, algo=algo,
         env_id=args.env_id or saved.get("env_id", DEFAULT_ENV_ID), env_kwargs=env_kwargs,

@@ -172,7 +172,7 @@ class TagLoadAware:
                 for a in range(1, hi + 1):
                     self.values[n, :, li, a] = np.max(self._q(n, self.energy[:, None], load, a), axis=1)
 
-    def _interp(self, n: int, energy: np.ndarray, table: np.ndarray) -> np.ndarray:
+    def _interp(self, energy: np.ndarray, table: np.ndarray) -> np.ndarray:
         return np.interp(np.clip(energy, 0.0, self.e_max), self.energy, table)
 
     def _q(self, n: int, energy: np.ndarray, load: float, age: int) -> np.ndarray:
@@ -181,12 +181,12 @@ class TagLoadAware:
         uncovered = np.maximum(0.0, -e) / need
         nxt = self.values[n + 1]
         h = self.hazard[age]
-        new = self._interp(n, e, nxt[:, :, 1] @ self.new_weights) if h > 0.0 else 0.0
+        new = self._interp(e, nxt[:, :, 1] @ self.new_weights) if h > 0.0 else 0.0
         same = 0.0
         if h < 1.0:
             i = int(np.clip(np.searchsorted(self.loads, load) - 1, 0, self.loads.size - 2))
             t = (load - self.loads[i]) / (self.loads[i + 1] - self.loads[i])
-            same = self._interp(n, e, (1.0 - t) * nxt[:, i, age + 1] + t * nxt[:, i + 1, age + 1])
+            same = self._interp(e, (1.0 - t) * nxt[:, i, age + 1] + t * nxt[:, i + 1, age + 1])
         return self.swim - self.flat_weight * uncovered + h * new + (1.0 - h) * same
 
     def gait(self, n: int, task: TagTask, age: int) -> int:
