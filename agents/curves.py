@@ -45,10 +45,12 @@ def confidence_interval(values: Sequence[float], level: float = 0.95) -> tuple[f
 def run_label(cfg: dict[str, Any]) -> str:
     """The algorithm of a run config, with ``+rule(S)`` for a residual policy on the rule (scale S) and
     ``+stack(K)`` for a policy that sees the latest K observations."""
+    from agents.residual import format_residual_scale
+
     label = str(cfg.get("algo", "ppo"))
     scale = cfg.get("residual_scale")
     if scale is not None:
-        label += f"+rule({float(scale):g})"
+        label += f"+rule({format_residual_scale(scale)})"
     frames = cfg.get("frame_stack", 1)
     if frames not in (None, 1):
         label += f"+stack({int(frames)})"

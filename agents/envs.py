@@ -17,10 +17,13 @@ import multiprocessing
 import os
 import signal
 import threading
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
+
+if TYPE_CHECKING:
+    from agents.residual import ResidualScale
 
 __all__ = [
     "DEFAULT_ENV_ID",
@@ -92,7 +95,7 @@ def make_env(
     max_episode_steps: int | None = None,
     render_mode: str | None = None,
     worker_threads: int = 1,
-    residual_scale: float | None = None,
+    residual_scale: ResidualScale | None = None,
     frame_stack: int = 1,
 ) -> gym.Env:
     """One environment, built with :func:`gymnasium.make`.
@@ -105,8 +108,9 @@ def make_env(
         registration's (64 for PiezoTail-v0).
     :param render_mode: None or ``"rgb_array"``.
     :param worker_threads: threads for numba/torch/BLAS when called in a worker process.
-    :param residual_scale: None for the env itself; a number in (0, 2] for the env of a residual
-        policy on the task's rule (:class:`agents.residual.ResidualRuleWrapper`).
+    :param residual_scale: None for the env itself; a number in (0, 2], or three (θ0, f, R) in
+        [0, 2], for the env of a residual policy on the task's rule
+        (:class:`agents.residual.ResidualRuleWrapper`).
     :param frame_stack: the policy sees its env's latest ``frame_stack`` observations (residual
         ones, for a residual policy), oldest first, flattened into one vector
         (:class:`gymnasium.wrappers.FrameStackObservation`, the reset observation repeated before
@@ -147,7 +151,7 @@ def make_env(
     return _wrap(env, residual_scale, frame_stack)
 
 
-def _wrap(env: gym.Env, residual_scale: float | None, frame_stack: int) -> gym.Env:
+def _wrap(env: gym.Env, residual_scale: ResidualScale | None, frame_stack: int) -> gym.Env:
     """The agent's view of ``env``: a residual on the task's rule, then the frame stack."""
     from agents.residual import ResidualRuleWrapper
 
@@ -194,7 +198,7 @@ def make_vec_env(
     max_episode_steps: int | None = None,
     vec_env: str = "subproc",
     monitor_dir: str | None = None,
-    residual_scale: float | None = None,
+    residual_scale: ResidualScale | None = None,
     frame_stack: int = 1,
 ):
     """``n_envs`` monitored copies of :func:`make_env` in an SB3 VecEnv (no normalisation).

@@ -63,7 +63,7 @@ from agents.cli_utils import (
 )
 from agents.envs import DEFAULT_ENV_ID, MAX_FRAME_STACK
 from agents.hyperparams import check_rollout, hyperparams_for, split_hyperparams
-from agents.residual import check_residual_scale
+from agents.residual import ResidualScale, check_residual_scale, parse_residual_scale
 from agents.rules import RULES
 from piezotail_env.tasks import TASKS
 
@@ -93,7 +93,7 @@ class TrainSettings:
     env_id: str = DEFAULT_ENV_ID
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     max_episode_steps: int | None = None
-    residual_scale: float | None = None
+    residual_scale: ResidualScale | None = None
     frame_stack: int = 1
     hyperparams: dict[str, Any] = field(default_factory=dict)
     hyperparam_overrides: dict[str, Any] = field(default_factory=dict)
@@ -201,13 +201,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--residual-scale",
-        type=float,
+        type=str,
         default=None,
         metavar="S",
         help="learn a residual policy on the task's hand-written rule (agents/rules.py): the env's action "
         "is clip(rule + S * action, -1, 1) and the observation gains the rule's action "
-        "(agents/residual.py); S in (0, 2] (default: none, the policy gives the whole action; on "
-        "--resume: the run's, which cannot change)",
+        "(agents/residual.py); S in (0, 2], or S_theta0,S_f,S_R, one per action entry in [0, 2] "
+        "(0 leaves that entry to the rule, e.g. 0.3,0.3,0 keeps the rule's R) (default: none, the "
+        "policy gives the whole action; on --resume: the run's, which cannot change)",
     )
     p.add_argument(
         "--frame-stack",
@@ -419,14 +420,14 @@ def resolve_settings(args: argparse.Namespace) -> TrainSettings:  # noqa: C901 -
     if max_steps is None:
         max_steps = saved.get("max_episode_steps")
     vec_env = args.vec_env or ("subproc" if n_envs > 1 else "dummy")
-    residual = check_residual_scale(args.residual_scale, "--residual-scale")
+    residual = None if args.residual_scale is None else parse_residual_scale(args.residual_scale)
     if residual is not None and task not in RULES:
         raise ValueError(f"--residual-scale: the task {task!r} has no hand-written rule to correct "
                          f"(the rules: {sorted(RULES)})")  # fmt: skip
     frames = args.frame_stack if args.frame_stack is not None else 1
     if resume is not None:
         residual = _kept_on_resume("--residual-scale", args.residual_scale, residual,
-                                   saved.get("residual_scale"))  # fmt: skip
+                                   check_residual_scale(saved.get("residual_scale")))  # fmt: skip
         frames = _kept_on_resume("--frame-stack", args.frame_stack, frames, saved.get("frame_stack", 1))
     return TrainSettings(
         task=task, timesteps=args.timesteps, n_envs=n_envs, seed=seed, out=out, algo=algo,

@@ -11,7 +11,7 @@ from test_agents import EPISODE, TINY_HP, TINY_OFF_POLICY_HP, tiny_env, train_ar
 
 from agents import evaluate as ev
 from agents import train as tr
-from agents.residual import ResidualRuleWrapper
+from agents.residual import ResidualRuleWrapper, check_residual_scale, format_residual_scale
 from agents.rollout import run_episode
 from agents.rules import rule_for
 
@@ -72,6 +72,42 @@ def test_the_residual_env_passes_the_sb3_checker():
         env.close()
 
 
+def _residual_wrapper(env):
+    wrapper = env
+    while not isinstance(wrapper, ResidualRuleWrapper):
+        wrapper = wrapper.env
+    return wrapper
+
+
+def test_a_scale_per_entry_moves_each_entry_by_its_own_and_a_zero_keeps_the_rules():
+    env = tiny_env(task="tag", residual_scale=(0.25, 0.1, 0.0))
+    try:
+        wrapper = _residual_wrapper(env)
+        env.reset(seed=3)
+        rule_action = wrapper.rule_action
+        residual = np.array([-1.0, 1.0, 1.0])
+        combined = wrapper.combined_action(residual)
+        np.testing.assert_allclose(combined, np.clip(rule_action + [-0.25, 0.1, 0.0], -1, 1))
+        assert combined[2] == rule_action[2]  # the rule's load resistance, whatever the policy asks
+        _, _, _, _, info = env.step(residual.astype(np.float32))
+        assert info["load_resistance_ohm"] == pytest.approx(env.unwrapped.action_to_command(rule_action)[2])
+    finally:
+        env.close()
+
+
+def test_equal_entries_are_one_scale_and_labels_name_each_entry():
+    assert check_residual_scale([0.3, 0.3, 0.3]) == 0.3
+    assert check_residual_scale(np.array([0.3, 0.3, 0.0])) == (0.3, 0.3, 0.0)
+    assert format_residual_scale((0.3, 0.3, 0.0)) == "0.3,0.3,0" and format_residual_scale(0.5) == "0.5"
+
+
+@pytest.mark.parametrize("bad", [(0.3, 0.3), (0.0, 0.0, 0.0), (0.3, -0.1, 0.0), (0.3, 2.5, 0.0),
+                                 (0.3, float("nan"), 0.0), ("0.3", 0.3, 0.3), (True, 0.3, 0.3)])  # fmt: skip
+def test_bad_scales_per_entry_name_the_range(bad):
+    with pytest.raises(ValueError, match=r"residual_scale (must be|entries must be)"):
+        tiny_env(task="tag", residual_scale=bad)
+
+
 @pytest.mark.parametrize("bad", [0.0, -0.1, 2.5, float("nan"), "0.3", True])
 def test_bad_residual_scales_name_the_range(bad):
     with pytest.raises(ValueError, match=r"residual_scale must be"):
@@ -107,6 +143,33 @@ def test_residual_runs_train_resume_and_evaluate_through_their_run_config(tmp_pa
     assert summary["env"]["residual_scale"] == 0.3 and summary["policy"].startswith("SAC")
     assert ev.main([str(out), "--baseline", "rule", *evaluation, "--out", str(tmp_path / "r")]) == 0
     assert json.loads((tmp_path / "r" / "summary.json").read_text())["env"]["residual_scale"] is None
+
+
+def test_a_scale_per_entry_trains_resumes_and_labels_its_curve(tmp_path, capsys):
+    from agents.curves import run_label
+
+    out = tmp_path / "res"
+    argv = train_argv(out, "--algo", "sac", "--task", "tag", "--residual-scale", "0.3,0.3,0", timesteps=64)
+    i = argv.index("--hyperparams")
+    argv[i + 1 : i + 1 + len(TINY_HP)] = TINY_OFF_POLICY_HP
+    assert tr.main(argv) == 0
+    cfg = json.loads((out / "run_config.json").read_text())
+    assert cfg["residual_scale"] == [0.3, 0.3, 0.0] and run_label(cfg) == "sac+rule(0.3,0.3,0)"
+    # the same scale, written either way, resumes; another is refused
+    resume = ["--resume", str(out), "--timesteps", "16", "--no-progress-bar", "--verbose", "0"]
+    assert tr.main([*resume, "--residual-scale", "0.3, 0.3, 0.0"]) == 0
+    with pytest.raises(SystemExit):
+        tr.main([*resume, "--residual-scale", "0.3"])
+    assert "--residual-scale 0.3 differs" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("bad", ["0.3,0.3", "0.3,x,0", "0,0,0"])
+def test_bad_scales_per_entry_on_the_command_line_exit_with_a_message(tmp_path, capsys, bad):
+    with pytest.raises(SystemExit) as exc:
+        tr.main(train_argv(tmp_path / "x", "--task", "tag", "--residual-scale", bad))
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "--residual-scale" in err and "Traceback" not in err
 
 
 def test_bad_residual_scale_on_the_command_line_exits_with_a_message(tmp_path, capsys):
