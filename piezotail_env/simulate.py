@@ -351,6 +351,18 @@ class SimulationResult:
         return path
 
 
+def _solver_options(options: Any) -> dict[str, Any]:
+    """``simulate(solver_options=...)`` checked: a dict of keywords other than simulate's own."""
+    if options is None:
+        return {}
+    if not isinstance(options, dict) or not all(isinstance(k, str) for k in options):
+        raise ValueError(f"solver_options must be a dict of keyword arguments or None, got {options!r}")
+    taken = sorted(set(options) & {"fidelity", "config", "dt", "load_resistance_ohm", "fluid", "wake"})
+    if taken:
+        raise ValueError(f"solver_options must not set {taken}: they are simulate()'s own arguments")
+    return options
+
+
 def simulate(
     config: TailConfig,
     frequency_hz: float,
@@ -365,6 +377,7 @@ def simulate(
     ramp_cycles: float | None = None,
     progress: bool = False,
     motion: Any = None,
+    solver_options: dict[str, Any] | None = None,
 ) -> SimulationResult:
     """Simulate the tail pitching at its root, theta = theta_0 sin(omega t).
 
@@ -389,6 +402,10 @@ def simulate(
         ``evaluate(t) -> (theta, theta_dot, theta_ddot)`` (rad, rad/s, rad/s^2), for example a
         :class:`~piezotail_env.kinematics.PitchController`; ``pitch_amplitude_deg`` then only sets
         the scale A_inf of the tip amplitude ratio, and ``ramp_cycles`` is not used.
+    :param solver_options: the fidelity's own keywords, passed to
+        :func:`~piezotail_env.solvers.registry.make_solver`; for the reference, e.g.
+        ``{"uvlm_options": {"core_radius": 1e-2, "convection_core_radius": 5e-2}}``
+        (:class:`~piezotail_env.solvers.reference.CoupledSolver`). Default: none.
     """
     if not isinstance(config, TailConfig):
         raise ValueError(f"config must be a TailConfig, got {type(config).__name__}")
@@ -421,7 +438,8 @@ def simulate(
         motion = HarmonicPitch(math.radians(th0_deg), f, ramp_time_s=ramp * period)
     t = np.arange(n_steps + 1) * step
     theta, theta_dot, theta_ddot = (np.asarray(x, dtype=np.float64) for x in motion.evaluate(t))
-    solver = make_solver(spec.name, config, step, r, fluid=fluid, wake=wake)
+    options = _solver_options(solver_options)
+    solver = make_solver(spec.name, config, step, r, fluid=fluid, wake=wake, **options)
     # one stepping loop for every fidelity: a cycle per advance() call (the progress bar's unit)
     parts = [solver.reset(float(theta_ddot[0]))]
     per_call = max(1, int(round(period / step)))

@@ -8,17 +8,19 @@ import numpy as np
 import pytest
 
 import piezotail_env as pt
+from piezotail_env.fluid.uvlm import UVLMSolver
 from piezotail_env.fluid.uvlm.wake import WakeBuffer
 from piezotail_env.fluid.uvlm.wake_models import FreeWake
 from piezotail_env.kinematics import HarmonicPitch
 from piezotail_env.solvers.reference import CoupledSolver
 
 
-def _corotating_pair(scheme, n_steps, d=0.01, gamma=1e-3, ny=40, span=4.0):
+def _corotating_pair(scheme, n_steps, d=0.01, gamma=1e-3, ny=40, span=4.0, core=1e-3, quarter_turns=1.0):
     """Two straight filaments of circulation gamma (m^2/s), d apart, 400 d long (a 2-D pair at the
     middle vertices), stored as wake lines 1 and 2; the shed line carries -2 gamma 1000 m away.
-    In 2-D they turn about their midpoint at Omega = gamma / (pi d^2). Marched over a quarter turn;
-    returns the middle vertices of both and the turn angle (deg)."""
+    In 2-D they turn about their midpoint at Omega = gamma / (pi d^2). Marched over
+    ``quarter_turns`` quarter turns of that rate, with a vortex core of ``core`` d; returns the
+    middle vertices of both and the turn angle (deg)."""
     wake = WakeBuffer(3, ny)
     y = np.linspace(-span / 2, span / 2, ny + 1)
 
@@ -30,9 +32,9 @@ def _corotating_pair(scheme, n_steps, d=0.01, gamma=1e-3, ny=40, span=4.0):
     far = line(-1e3, 0.0)
     conv = FreeWake(span_symmetry=True, scheme=scheme)
     omega = gamma / (math.pi * d * d)
-    dt = 0.5 * math.pi / omega / n_steps
+    dt = quarter_turns * 0.5 * math.pi / omega / n_steps
     for _ in range(n_steps):
-        conv.convect(wake, far, np.zeros((7, 0)), 0.0, dt, (1e-3 * d) ** 2)
+        conv.convect(wake, far, np.zeros((7, 0)), 0.0, dt, (core * d) ** 2)
         wake.version += 1  # the bookkeeping of a shed row, without one: the history stays valid
     s = wake.slots()
     a, b = wake.lines[s[0], ny // 2], wake.lines[s[1], ny // 2]
@@ -53,6 +55,16 @@ def test_the_free_wake_convection_orders_on_a_corotating_vortex_pair():
             errs.append(np.linalg.norm(a - ref_a) + np.linalg.norm(b - ref_b))
         observed = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
         np.testing.assert_allclose(observed, order, atol=0.1)
+
+
+@pytest.mark.parametrize("core", [0.5, 1.0, 2.0])
+def test_a_vortex_core_slows_the_pair_as_the_scully_vortex_does(core):
+    """With the algebraic core r_c the kernel is Scully's vortex, v = Gamma h / (2 pi (h^2 + r_c^2))
+    at a distance h from a long filament, so the pair turns at Omega = Gamma / (pi (d^2 + r_c^2)):
+    over the time of a core-free quarter turn, (90 deg) d^2 / (d^2 + r_c^2), at constant spacing."""
+    a, b, angle = _corotating_pair("ab2", 800, core=core)
+    assert angle == pytest.approx(90.0 / (1.0 + core**2), abs=5e-3)
+    assert np.linalg.norm(a - b) == pytest.approx(0.01, rel=1e-4)
 
 
 def test_ab2_starts_over_after_a_reset_and_refuses_unknown_schemes():
@@ -97,3 +109,68 @@ def test_span_symmetry_and_float32_change_the_free_wake_velocity_by_round_off_on
     assert np.abs(mirrored - exact).max() < 1e-12 * scale
     err = np.abs(single - exact).max()
     assert 1e-12 * scale < err < 1e-5 * scale
+
+
+class _CoreProbe(FreeWake):
+    """The free wake, recording the core (m^2) each convection is given."""
+
+    def __init__(self):
+        super().__init__(span_symmetry=True)
+        self.cores = []
+
+    def convect(self, wake, te_line, bound_segments, speed, dt, core2):
+        self.cores.append(core2)
+        return super().convect(wake, te_line, bound_segments, speed, dt, core2)
+
+
+def _free_wake_run(n_steps, **uvlm_options):
+    cfg = pt.TailConfig()
+    f = cfg.frequency_hz(6.0)
+    dt = pt.default_time_step(cfg, f)
+    th, thd, thdd = HarmonicPitch(math.radians(8.0), f, ramp_time_s=1.0 / f).evaluate(
+        dt * np.arange(n_steps + 1)
+    )
+    s = CoupledSolver(cfg, 2e4, dt, fluid="uvlm", wake="free", uvlm_options=uvlm_options)
+    s.reset(thdd[0])
+    return s, s.advance(th[1:], thd[1:], thdd[1:])
+
+
+def test_the_convection_core_moves_the_wake_and_leaves_the_body_on_its_own_core():
+    """``convection_core_radius`` is the core of the velocity that convects the free wake only: the
+    convection sees (r_conv c)^2, the body's influence matrix keeps core_radius; left out, it is
+    core_radius, bit for bit; a larger one slows the sheet's self-induction (peak vertex speed)."""
+    c = pt.TailConfig().chord_m
+    probe = _CoreProbe()
+    s, regularised = _free_wake_run(24, core_radius=1e-2, convection_core_radius=5e-2, wake=probe)
+    assert probe.cores == [pytest.approx((5e-2 * c) ** 2)] * 24
+    assert s.uvlm.core_radius_squared == pytest.approx((1e-2 * c) ** 2)
+    _, plain = _free_wake_run(24, core_radius=1e-2)
+    _, same = _free_wake_run(24, core_radius=1e-2, convection_core_radius=1e-2)
+    np.testing.assert_array_equal(plain.thrust, same.thrust)
+    assert not np.array_equal(plain.thrust, regularised.thrust)
+    assert probe.peak_speed > 0.0
+
+
+def test_bad_convection_cores_and_wake_objects_name_the_parameter():
+    cfg = pt.TailConfig()
+    with pytest.raises(ValueError, match="convection_core_radius needs wake='free'"):
+        UVLMSolver(cfg, wake="prescribed", convection_core_radius=0.05)
+    for bad in (-0.1, 0.5, True, "0.1"):
+        with pytest.raises(ValueError, match=r"convection_core_radius .* must be in \[0, 0.5\)"):
+            UVLMSolver(cfg, wake="free", convection_core_radius=bad)
+    with pytest.raises(ValueError, match=r"uvlm_options\['wake'\] must be a 'free'"):
+        CoupledSolver(cfg, 2e4, 1e-3, fluid="uvlm", wake="free", uvlm_options={"wake": "prescribed"})
+
+
+def test_simulate_passes_solver_options_to_the_fidelity():
+    """simulate(solver_options=...) reaches the reference's UVLM (here its wake length), and refuses
+    options that are simulate()'s own arguments."""
+    cfg = pt.TailConfig()
+    short = pt.simulate(cfg, 2.0, cycles=2, fluid="uvlm", average_cycles=1, ramp_cycles=0.5,
+                        solver_options={"uvlm_options": {"wake_length_chords": 0.5}})  # fmt: skip
+    full = pt.simulate(cfg, 2.0, cycles=2, fluid="uvlm", average_cycles=1, ramp_cycles=0.5)
+    assert short.wake_vertices.shape[0] < full.wake_vertices.shape[0]
+    with pytest.raises(ValueError, match=r"solver_options must not set \['wake'\]"):
+        pt.simulate(cfg, 2.0, cycles=2, fluid="uvlm", solver_options={"wake": "free"})
+    with pytest.raises(ValueError, match="solver_options must be a dict"):
+        pt.simulate(cfg, 2.0, cycles=2, fluid="uvlm", solver_options=[("wake", "free")])

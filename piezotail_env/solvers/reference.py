@@ -84,7 +84,9 @@ class CoupledSolver:
     :param fluid: "none" (in vacuo) or "uvlm".
     :param wake: "prescribed" (free-stream convection, default) or "free" (UVLM only).
     :param uvlm_options: extra keyword arguments of :class:`~piezotail_env.fluid.uvlm.UVLMSolver`
-        (``wake_length_chords``, ``core_radius``, ``far_wake_coarsening``, ...).
+        (``wake_length_chords``, ``core_radius``, ``convection_core_radius``,
+        ``far_wake_coarsening``, ...); ``"wake"`` may give the convection object itself (e.g.
+        ``FreeWake(span_symmetry=True, scheme="ab2")``), whose name must be ``wake``.
     """
 
     def __init__(
@@ -121,7 +123,11 @@ class CoupledSolver:
                 # points, and needs the larger core of the validation study (docs/validation.md)
                 opts["core_radius"] = 1e-2
             opts.update(uvlm_options or {})
-            self.uvlm = UVLMSolver(config, self.dt, wake=wake, **opts)
+            convection = opts.pop("wake", wake)
+            if getattr(convection, "name", convection) != wake:
+                raise ValueError(f"uvlm_options['wake'] must be a {wake!r} wake convection "
+                                 f"(as wake={wake!r}), got {convection!r}")  # fmt: skip
+            self.uvlm = UVLMSolver(config, self.dt, wake=convection, **opts)
             self.jacobian = FluidJacobian(self.uvlm)
         self.state: BeamState | None = None
         self.step_index = 0

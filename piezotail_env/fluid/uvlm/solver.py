@@ -68,6 +68,19 @@ DEFAULT_SHED_OFFSET = 0.5
 DEFAULT_TIP_INSET = 0.25
 
 
+def _check_convection_core(value: object, wake_model: str) -> float | None:
+    """``UVLMSolver(convection_core_radius=...)`` checked: None, or a fraction of the chord in
+    [0, 0.5) for a free wake."""
+    if value is None:
+        return None
+    if wake_model != "free":
+        raise ValueError("convection_core_radius needs wake='free' (a prescribed wake moves with U_inf)")
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value < 0.5:
+        raise ValueError(f"convection_core_radius (fraction of the chord) must be in [0, 0.5) or None, "
+                         f"got {value!r}")  # fmt: skip
+    return float(value)
+
+
 class UVLMSolver:
     """3D unsteady vortex-lattice solver of the pitching (and deflecting) tail.
 
@@ -79,6 +92,11 @@ class UVLMSolver:
     :param wake_length_chords: wake kept behind the trailing edge, in chords; the ring buffer holds
         ``ceil(L c / (U dt))`` rows, so memory and cost per step are constant.
     :param core_radius: algebraic vortex-core radius as a fraction of the chord (0 = singular).
+    :param convection_core_radius: the core radius, as a fraction of the chord, of the velocity
+        that convects a free wake (at its vertices and the shed line); None (default) =
+        ``core_radius``. A regularisation of the sheet's self-induction that leaves the body's
+        influence coefficients and loads on ``core_radius`` (docs/validation.md, "The free
+        wake's stability"); free wake only.
     :param shed_offset: distance of the first wake line behind the trailing edge, in U dt.
     :param circulation_rate: ``"bdf2"`` (second order, default) or ``"euler"`` (first order)
         finite difference for dGamma/dt.
@@ -116,6 +134,7 @@ class UVLMSolver:
         wake: str | WakeConvection = "prescribed",
         wake_length_chords: float = DEFAULT_WAKE_LENGTH_CHORDS,
         core_radius: float = DEFAULT_CORE_RADIUS_CHORDS,
+        convection_core_radius: float | None = None,
         shed_offset: float = DEFAULT_SHED_OFFSET,
         circulation_rate: str = "bdf2",
         reuse_wake_velocity: bool = False,
@@ -135,6 +154,7 @@ class UVLMSolver:
             raise ValueError(f"wake_length_chords must be > 0, got {wake_length_chords!r}")
         if not (0.0 <= core_radius < 0.5):
             raise ValueError(f"core_radius (fraction of the chord) must be in [0, 0.5), got {core_radius!r}")
+        convection_core = _check_convection_core(convection_core_radius, self.wake_convection.name)
         if unsteady_term not in ("midpoint", "ring"):
             raise ValueError(f"unsteady_term must be 'midpoint' or 'ring', got {unsteady_term!r}")
         if not (0.0 <= tip_inset < 0.5):
@@ -157,6 +177,8 @@ class UVLMSolver:
         self.speed = cfg.freestream_speed_m_s
         self.rho = cfg.fluid_density
         self._core2 = (self.core_radius * cfg.chord_m) ** 2
+        self.convection_core_radius = self.core_radius if convection_core is None else convection_core
+        self._convection_core2 = (self.convection_core_radius * cfg.chord_m) ** 2
         self.tip_inset = float(tip_inset)
         self.unsteady_term = unsteady_term
         self.te_leg_force = bool(te_leg_force)
@@ -391,7 +413,7 @@ class UVLMSolver:
         te_line = self.shed_line(geom).copy()
         dt = self.dt
         wk = self.wake
-        new_line = self.wake_convection.convect(wk, te_line, seg_b, self.speed, dt, self._core2)
+        new_line = self.wake_convection.convect(wk, te_line, seg_b, self.speed, dt, self._convection_core2)
         g = gamma.reshape(self.nx, self.ny)
         wk.shed(new_line, g[self.nx - 1])
         self._g_hist[1] = self._g_hist[0]

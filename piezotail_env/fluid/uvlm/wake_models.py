@@ -96,6 +96,9 @@ class FreeWake(WakeConvection):
     :param scheme: "euler" (x += dt v^n, first order) or "ab2" (x += dt ((1 + w/2) v^n - w/2
         v^{n-1}), w = dt / dt_prev, second order; a line's first move, from the shed line, is
         Euler's). The history is kept per buffer slot and dropped when the wake is reset.
+
+    After each :meth:`convect`, :attr:`peak_speed` is the largest speed (m/s) of any wake vertex
+    or shed-line vertex in that step: a blow-up diagnostic (docs/validation.md).
     """
 
     name = "free"
@@ -113,6 +116,8 @@ class FreeWake(WakeConvection):
         self._has = np.zeros(0, dtype=bool)
         self._version = -2
         self._dt = 0.0
+        #: the largest vertex speed (m/s) of the last convection (0 before the first)
+        self.peak_speed = 0.0
 
     def velocity(self, wake: WakeBuffer, te_line: np.ndarray, bound_segments: np.ndarray, speed: float,
                  core2: float) -> np.ndarray:  # fmt: skip
@@ -150,6 +155,7 @@ class FreeWake(WakeConvection):
         slots = wake.slots()
         npl = wake.ny + 1
         vel = self.velocity(wake, te_line, bound_segments, speed, core2)
+        self.peak_speed = float(np.sqrt(np.max(np.einsum("ij,ij->i", vel, vel))))
         v_lines = vel[npl:].reshape(wake.count, npl, 3)
         if self.scheme == "euler":
             if wake.count:
