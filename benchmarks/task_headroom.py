@@ -2,6 +2,7 @@
 
 ``python benchmarks/task_headroom.py [--landscape docs/data/tag_landscape.csv] [--episodes 200]
 [--out docs/data/task_headroom.csv]``
+``python benchmarks/task_headroom.py --on-env [--seed 1000] [--episodes 10] [--out ...]``
 
 On the quasi-steady surrogate of each task (each step's thrust, input power and harvest are those of
 the steady cycle of its command on the accurate fidelity's landscape, ``benchmarks/tag_landscape.py``;
@@ -19,6 +20,10 @@ Both choose among the landscape's 72 gaits at R_opt plus 13 Hz gaits interpolate
 the amplitudes the rules use. The rules (:mod:`agents.rules`) and the best constant gait run on the
 same seeded surrogate episodes. The surrogate leaves out the transients between gaits (which cost a
 policy that changes gait often), so the gaps are estimates of the headroom, not bounds on the env.
+
+``--on-env`` runs the surrogate's load-aware policy on the env itself (the accurate fidelity, the
+``tag`` task), told the hidden load by the task each step, against the rule on the same seeded
+episodes: the headroom that a policy inferring the load can have on the env, transients included.
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ import csv
 from pathlib import Path
 
 import numpy as np
+from scipy import stats
 
 import piezotail_env as pt
 from agents.rules import tag_gait
@@ -284,6 +290,64 @@ def tag_episodes(gaits, episodes: int, s: RewardScales, energy_levels: int = 401
     return {**{k: np.array(v) for k, v in out.items()}, "best constant": constants[:, best_c]}
 
 
+def tag_load_aware_on_env(gaits, seeds, s: RewardScales, progress: bool = True) -> list[dict[str, float]]:
+    """Per seeded env episode (``tag``, the accurate fidelity), the returns of the rule and of the
+    surrogate's load-aware policy, which reads the hidden load and its age from the env's task."""
+    from tqdm.auto import tqdm
+
+    from agents.envs import make_env
+    from agents.rules import rule_for
+
+    aware = TagLoadAware(gaits, TagTask(), s)
+    env = make_env("PiezoTail-v0", "tag", {}, None)
+    inner, rule = env.unwrapped, rule_for(env)
+    rows = []
+    try:
+        for seed in tqdm(list(seeds), desc="tag on the env", disable=not progress):
+            row = {"seed": int(seed)}
+            for who in ("rule", "load_aware"):
+                obs, _ = env.reset(seed=int(seed))
+                rule.reset(int(seed))
+                total, n, age, last, done = 0.0, 0, 0, None, False
+                while not done:
+                    if who == "rule":
+                        action = rule.predict(obs)
+                    else:
+                        load = inner.task.load_w
+                        age = age + 1 if load == last else 1
+                        last = load
+                        g = aware.gait(n, inner.task, min(age, aware.max_age))
+                        f = float(gaits["frequency_hz"][g])
+                        r_opt = inner.base_config.optimal_resistance_ohm(f)
+                        action = inner.command_to_action(float(gaits["pitch_amplitude_deg"][g]), f, r_opt)
+                    obs, reward, terminated, truncated, _ = env.step(action)
+                    total, n, done = total + float(reward), n + 1, terminated or truncated
+                row[f"{who}_return"] = total
+            rows.append(row)
+    finally:
+        env.close()
+    return rows
+
+
+def _on_env(args, gaits, s: RewardScales) -> None:
+    rows = tag_load_aware_on_env(gaits, range(args.seed, args.seed + args.episodes), s)
+    gap = np.array([r["load_aware_return"] - r["rule_return"] for r in rows])
+    half = (
+        float(stats.t.ppf(0.975, gap.size - 1) * gap.std(ddof=1) / np.sqrt(gap.size)) if gap.size > 1 else 0.0
+    )
+    print(f"tag on the env, {gap.size} episodes from seed {args.seed}: rule "
+          f"{np.mean([r['rule_return'] for r in rows]):.3f}, load-aware "
+          f"{np.mean([r['load_aware_return'] for r in rows]):.3f}; load-aware - rule {gap.mean():+.3f} "
+          f"+- {half:.3f} (95 %), {int(np.sum(gap > 0))}/{gap.size} episodes above")  # fmt: skip
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        with args.out.open("w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+        print(f"wrote {args.out}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument(
@@ -293,11 +357,25 @@ def main() -> None:
         help="the steady landscape CSV of benchmarks/tag_landscape.py (default: %(default)s)",
     )
     ap.add_argument(
-        "--episodes", type=int, default=200, help="seeded surrogate episodes (default: %(default)s)"
+        "--episodes",
+        type=int,
+        default=None,
+        help="seeded episodes (default: 200 on the surrogate, 10 on the env)",
+    )
+    ap.add_argument(
+        "--on-env", action="store_true", help="tag's load-aware policy and rule on the env itself"
+    )
+    ap.add_argument(
+        "--seed", type=int, default=1000, help="--on-env: the first episode's seed (default 1000)"
     )
     ap.add_argument("--out", type=Path, default=None, help="CSV of the per-episode returns (optional)")
     args = ap.parse_args()
     gaits, s = load_gaits(args.landscape), scales()
+    if args.on_env:
+        args.episodes = 10 if args.episodes is None else args.episodes
+        _on_env(args, gaits, s)
+        return
+    args.episodes = 200 if args.episodes is None else args.episodes
     results = {"tradeoff": tradeoff_episodes(gaits, args.episodes, s),
                "tag": tag_episodes(gaits, args.episodes, s)}  # fmt: skip
     rows = []

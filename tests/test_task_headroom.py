@@ -85,3 +85,22 @@ def test_the_state_of_charge_table_is_a_local_optimum_no_single_bin_can_improve(
             assert score([*table[:b], g, *table[b + 1 :]]) <= best + 1e-12
     start = th.nearest_gait(GAITS, 6.0, 13.0)  # the ascent starts from the 6 deg, 13 Hz gait everywhere
     assert best >= score([start] * 4)
+
+
+@pytest.mark.slow  # the load-aware tables and two env episodes: about a minute
+def test_on_the_env_the_rule_episode_is_the_rules_own_and_the_load_aware_one_differs():
+    """--on-env: the rule's return is that of agents.rollout on the same seed, and the load-aware
+    policy (told the hidden load) commands its own gaits."""
+    from agents.envs import make_env
+    from agents.rollout import run_episode
+    from agents.rules import rule_for
+
+    gaits = th.load_gaits(ROOT / "docs" / "data" / "tag_landscape.csv")
+    (row,) = th.tag_load_aware_on_env(gaits, [1004], th.scales(), progress=False)
+    env = make_env("PiezoTail-v0", "tag", {}, None)
+    try:
+        own = run_episode(env, rule_for(env), seed=1004)
+    finally:
+        env.close()
+    assert row["rule_return"] == pytest.approx(own.episode_return, rel=1e-12)
+    assert np.isfinite(row["load_aware_return"]) and row["load_aware_return"] != row["rule_return"]
