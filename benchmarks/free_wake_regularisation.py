@@ -7,7 +7,7 @@ grid of the two cores the UVLM has,
 * ``core_radius``: the core of every Biot-Savart evaluation on the body (its influence matrix and
   the wake's velocity at the collocation points and legs), and
 * ``convection_core_radius``: the core of the velocity that convects the wake (its vertices and the
-  shed line) only,
+  shed line) only, fixed or (``--viscosity``) grown with each segment's age as a Lamb-Oseen core,
 
 both as fractions of the chord, and reports per run the loads over the last two periods (thrust,
 input power, harvest, energy-budget residual) and the sheet's health: the largest vertex speed
@@ -59,12 +59,13 @@ def run_case(
     convection_core: float,
     scheme: str,
     steps_per_period: int | None,
+    viscosity: float | None = None,
 ) -> dict[str, float]:
     """One coupled free-wake run; its row of the study (see the module docstring)."""
     cfg = pt.TailConfig()
     f = cfg.frequency_hz(k)
     dt = None if steps_per_period is None else 1.0 / (f * steps_per_period)
-    conv = RecordingFreeWake(span_symmetry=True, scheme=scheme)
+    conv = RecordingFreeWake(span_symmetry=True, scheme=scheme, core_growth_viscosity=viscosity)
     uvlm = {"core_radius": core, "convection_core_radius": convection_core, "wake": conv}
     t0 = time.perf_counter()
     try:
@@ -146,6 +147,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="time steps per period (default: the solver's default step, 96 per period at k = 6)",
     )
+    p.add_argument(
+        "--viscosity",
+        type=float,
+        default=None,
+        help="grow each wake segment's convection core with its age as a Lamb-Oseen core with this "
+        "kinematic viscosity (m^2/s; water at 20 C: 1e-6); default: no growth",
+    )
     p.add_argument("--out", type=Path, default=Path("free_wake_regularisation.csv"), help="CSV written")
     p.add_argument("--no-progress-bar", action="store_true", help="no progress bar")
     return p
@@ -167,6 +175,7 @@ def main(argv: list[str] | None = None) -> int:
             "steps_per_period": args.steps_per_period or "default",
             "core_radius_chords": core,
             "convection_core_radius_chords": conv_core,
+            "core_growth_viscosity_m2_s": args.viscosity or 0.0,
         }
         row.update(
             run_case(
@@ -178,6 +187,7 @@ def main(argv: list[str] | None = None) -> int:
                 conv_core,
                 args.scheme,
                 args.steps_per_period,
+                args.viscosity,
             )
         )
         rows.append(row)

@@ -9,18 +9,22 @@ import pytest
 
 import piezotail_env as pt
 from piezotail_env.fluid.uvlm import UVLMSolver
+from piezotail_env.fluid.uvlm.kernels import induced_velocity, induced_velocity_cores
 from piezotail_env.fluid.uvlm.wake import WakeBuffer
-from piezotail_env.fluid.uvlm.wake_models import FreeWake
+from piezotail_env.fluid.uvlm.wake_models import LAMB_OSEEN_ALPHA, WATER_KINEMATIC_VISCOSITY_M2_S, FreeWake
 from piezotail_env.kinematics import HarmonicPitch
 from piezotail_env.solvers.reference import CoupledSolver
 
 
-def _corotating_pair(scheme, n_steps, d=0.01, gamma=1e-3, ny=40, span=4.0, core=1e-3, quarter_turns=1.0):
+def _corotating_pair(
+    scheme, n_steps, d=0.01, gamma=1e-3, ny=40, span=4.0, core=1e-3, quarter_turns=1.0, nu=None
+):
     """Two straight filaments of circulation gamma (m^2/s), d apart, 400 d long (a 2-D pair at the
     middle vertices), stored as wake lines 1 and 2; the shed line carries -2 gamma 1000 m away.
     In 2-D they turn about their midpoint at Omega = gamma / (pi d^2). Marched over
-    ``quarter_turns`` quarter turns of that rate, with a vortex core of ``core`` d; returns the
-    middle vertices of both and the turn angle (deg)."""
+    ``quarter_turns`` quarter turns of that rate, with a vortex core of ``core`` d (grown as a
+    Lamb-Oseen core with the viscosity ``nu``, if given); returns the middle vertices of both and
+    the turn angle (deg)."""
     wake = WakeBuffer(3, ny)
     y = np.linspace(-span / 2, span / 2, ny + 1)
 
@@ -30,7 +34,7 @@ def _corotating_pair(scheme, n_steps, d=0.01, gamma=1e-3, ny=40, span=4.0, core=
     wake.shed(line(0.0, -d / 2), np.full(ny, -gamma))  # line 2: -Gamma_2 = gamma on its spanwise legs
     wake.shed(line(0.0, d / 2), np.full(ny, -2 * gamma))  # line 1: Gamma_2 - Gamma_1 = gamma
     far = line(-1e3, 0.0)
-    conv = FreeWake(span_symmetry=True, scheme=scheme)
+    conv = FreeWake(span_symmetry=True, scheme=scheme, core_growth_viscosity=nu)
     omega = gamma / (math.pi * d * d)
     dt = quarter_turns * 0.5 * math.pi / omega / n_steps
     for _ in range(n_steps):
@@ -65,6 +69,35 @@ def test_a_vortex_core_slows_the_pair_as_the_scully_vortex_does(core):
     a, b, angle = _corotating_pair("ab2", 800, core=core)
     assert angle == pytest.approx(90.0 / (1.0 + core**2), abs=5e-3)
     assert np.linalg.norm(a - b) == pytest.approx(0.01, rel=1e-4)
+
+
+def test_a_core_growing_with_age_slows_the_pair_as_a_diffusing_lamb_oseen_pair():
+    """With r_c^2 = r_0^2 + 4 alpha nu t the pair turns at Gamma / (pi (d^2 + r_c(t)^2)), so by time T
+    it has turned (Gamma / (4 pi alpha nu)) ln((d^2 + r_0^2 + 4 alpha nu T) / (d^2 + r_0^2)): with
+    nu chosen so that the core's area reaches d^2 pi at T (a core-free quarter turn), 90 ln 2 = 62.4 deg.
+    The two lines start one and two steps old, an error of first order in dt (0.08 deg here)."""
+    d, gamma, r0 = 0.01, 1e-3, 1e-3 * 0.01
+    t_end = 0.5 * math.pi / (gamma / (math.pi * d * d))
+    nu = d * d / (4.0 * LAMB_OSEEN_ALPHA * t_end)
+    _, _, angle = _corotating_pair("ab2", 800, d=d, gamma=gamma, nu=nu)
+    grow = 4.0 * LAMB_OSEEN_ALPHA * nu
+    expected = math.degrees(
+        gamma / (math.pi * grow) * math.log((d * d + r0 * r0 + grow * t_end) / (d * d + r0 * r0))
+    )
+    assert expected == pytest.approx(90.0 * math.log(2.0), abs=1e-3)  # (pi / 2) ln 2, r_0 -> 0
+    assert angle == pytest.approx(expected, abs=0.2)
+
+
+def test_cores_per_segment_equal_the_one_core_kernel_when_they_are_equal():
+    rng = np.random.default_rng(3)
+    points, seg = rng.normal(size=(40, 3)), rng.normal(size=(7, 90))
+    one, each = np.zeros((40, 3)), np.zeros((40, 3))
+    induced_velocity(points, seg, 0.04, one)
+    induced_velocity_cores(points, seg, np.full(90, 0.04), each)
+    np.testing.assert_allclose(each, one, rtol=1e-13, atol=1e-15)
+    bigger = np.zeros((40, 3))
+    induced_velocity_cores(points, seg, np.r_[np.full(45, 0.04), np.full(45, 0.09)], bigger)
+    assert not np.allclose(bigger, one)
 
 
 def test_ab2_starts_over_after_a_reset_and_refuses_unknown_schemes():
@@ -151,6 +184,17 @@ def test_the_convection_core_moves_the_wake_and_leaves_the_body_on_its_own_core(
     assert probe.peak_speed > 0.0
 
 
+def test_on_the_coupled_tail_each_wake_line_ages_one_step_per_step_and_its_core_grows():
+    """With core growth, after 30 steps wake line m is m steps old (the shed line 0) and the run
+    differs from the fixed core's."""
+    conv = FreeWake(span_symmetry=True, core_growth_viscosity=WATER_KINEMATIC_VISCOSITY_M2_S)
+    s, grown = _free_wake_run(30, core_radius=1e-2, wake=conv)
+    wake = s.uvlm.wake
+    np.testing.assert_allclose(conv.line_ages(wake), s.dt * np.arange(wake.count + 1), rtol=1e-12)
+    _, fixed = _free_wake_run(30, core_radius=1e-2, wake=FreeWake(span_symmetry=True))
+    assert not np.array_equal(grown.thrust, fixed.thrust)
+
+
 def test_bad_convection_cores_and_wake_objects_name_the_parameter():
     cfg = pt.TailConfig()
     with pytest.raises(ValueError, match="convection_core_radius needs wake='free'"):
@@ -158,6 +202,11 @@ def test_bad_convection_cores_and_wake_objects_name_the_parameter():
     for bad in (-0.1, 0.5, True, "0.1"):
         with pytest.raises(ValueError, match=r"convection_core_radius .* must be in \[0, 0.5\)"):
             UVLMSolver(cfg, wake="free", convection_core_radius=bad)
+    for bad in (-1e-6, 2.0, True):
+        with pytest.raises(ValueError, match="core_growth_viscosity must be a kinematic viscosity"):
+            FreeWake(core_growth_viscosity=bad)
+    with pytest.raises(ValueError, match="core_growth_viscosity needs single_precision=False"):
+        FreeWake(core_growth_viscosity=1e-6, single_precision=True)
     with pytest.raises(ValueError, match=r"uvlm_options\['wake'\] must be a 'free'"):
         CoupledSolver(cfg, 2e4, 1e-3, fluid="uvlm", wake="free", uvlm_options={"wake": "prescribed"})
 

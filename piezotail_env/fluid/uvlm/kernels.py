@@ -32,6 +32,7 @@ __all__ = [
     "JIT_OPTIONS",
     "segment_velocity",
     "induced_velocity",
+    "induced_velocity_cores",
     "induced_velocity_single",
     "lattice_segment_count",
     "lattice_segments",
@@ -152,6 +153,37 @@ def induced_velocity(points, seg, core2, out):
         w = 0.0
         for s in range(n_seg):
             cx, cy, cz, f = _biot_savart(px, py, pz, ax[s], ay[s], az[s], bx[s], by[s], bz[s], core2)
+            f *= gm[s]
+            u += cx * f
+            v += cy * f
+            w += cz * f
+        out[p, 0] += _INV_4PI * u
+        out[p, 1] += _INV_4PI * v
+        out[p, 2] += _INV_4PI * w
+
+
+@njit(**JIT_OPTIONS)
+def induced_velocity_cores(points, seg, core2, out):
+    """:func:`induced_velocity` with a core of its own for every segment (a core that grows with
+    the wake's age): ``core2`` is (S,), the squared core radius of each segment (m^2)."""
+    n_pts = points.shape[0]
+    n_seg = seg.shape[1]
+    ax = seg[0]
+    ay = seg[1]
+    az = seg[2]
+    bx = seg[3]
+    by = seg[4]
+    bz = seg[5]
+    gm = seg[6]
+    for p in range(n_pts):
+        px = points[p, 0]
+        py = points[p, 1]
+        pz = points[p, 2]
+        u = 0.0
+        v = 0.0
+        w = 0.0
+        for s in range(n_seg):
+            cx, cy, cz, f = _biot_savart(px, py, pz, ax[s], ay[s], az[s], bx[s], by[s], bz[s], core2[s])
             f *= gm[s]
             u += cx * f
             v += cy * f

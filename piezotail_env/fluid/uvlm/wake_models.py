@@ -27,12 +27,15 @@ from piezotail_env.fluid.uvlm.kernels import (
     coarse_wake_segment_count,
     coarse_wake_segments,
     induced_velocity,
+    induced_velocity_cores,
     induced_velocity_single,
     near_wake_segments,
 )
 from piezotail_env.fluid.uvlm.wake import WakeBuffer, wake_groups
 
 __all__ = [
+    "LAMB_OSEEN_ALPHA",
+    "WATER_KINEMATIC_VISCOSITY_M2_S",
     "WAKE_CONVECTIONS",
     "CoarsenedWakeInfluence",
     "ExactWakeInfluence",
@@ -81,6 +84,14 @@ class PrescribedWake(WakeConvection):
         return new_line
 
 
+#: Lamb-Oseen vortex: its peak swirl lies at r = sqrt(4 alpha nu t), alpha = 1.25643 (the root of
+#: 2 alpha + 1 = e^alpha); the core radius of a viscous vortex of age t.
+LAMB_OSEEN_ALPHA = 1.25643
+#: Kinematic viscosity of fresh water at 20 deg C (m^2/s), for a core that grows by viscous
+#: diffusion (Table 1 gives the density, 1000 kg/m^3, of water at room temperature).
+WATER_KINEMATIC_VISCOSITY_M2_S = 1.0e-6
+
+
 class FreeWake(WakeConvection):
     """Convection with the local velocity: free stream + bound + wake at every wake vertex and the
     shed line (all pairs), by forward Euler or the second-order Adams-Bashforth rule.
@@ -97,6 +108,14 @@ class FreeWake(WakeConvection):
         v^{n-1}), w = dt / dt_prev, second order; a line's first move, from the shed line, is
         Euler's). The history is kept per buffer slot and dropped when the wake is reset.
 
+    :param core_growth_viscosity: None (default): every wake segment convects with the solver's
+        convection core r_0. A kinematic viscosity nu (m^2/s, e.g.
+        :data:`WATER_KINEMATIC_VISCOSITY_M2_S`): each wake segment's core grows with its age tau
+        as a Lamb-Oseen vortex's, r_c^2 = r_0^2 + 4 alpha nu tau (alpha =
+        :data:`LAMB_OSEEN_ALPHA`; the laminar law of OpenFAST OLAF's core spreading with its
+        eddy-viscosity factor delta = 1), for the convection only. A line's age counts from the
+        step it was shed; a streamwise segment has the mean age of its two lines. Float64 only.
+
     After each :meth:`convect`, :attr:`peak_speed` is the largest speed (m/s) of any wake vertex
     or shed-line vertex in that step: a blow-up diagnostic (docs/validation.md).
     """
@@ -105,10 +124,26 @@ class FreeWake(WakeConvection):
     SCHEMES = ("euler", "ab2")
 
     def __init__(
-        self, span_symmetry: bool = False, single_precision: bool = False, scheme: str = "euler"
+        self,
+        span_symmetry: bool = False,
+        single_precision: bool = False,
+        scheme: str = "euler",
+        core_growth_viscosity: float | None = None,
     ) -> None:
         if scheme not in self.SCHEMES:
             raise ValueError(f"scheme must be one of {self.SCHEMES}, got {scheme!r}")
+        if core_growth_viscosity is not None:
+            nu = core_growth_viscosity
+            if isinstance(nu, bool) or not isinstance(nu, (int, float)) or not 0.0 <= nu <= 1.0:
+                raise ValueError(f"core_growth_viscosity must be a kinematic viscosity in [0, 1] m^2/s "
+                                 f"or None, got {core_growth_viscosity!r}")  # fmt: skip
+            if single_precision:
+                raise ValueError(
+                    "core_growth_viscosity needs single_precision=False (the grown cores are float64)"
+                )
+        self.core_growth_viscosity = None if core_growth_viscosity is None else float(core_growth_viscosity)
+        self._age = np.zeros(0)  # (capacity,) the age (s) of the line in each slot
+        self._age_version = -2
         self.span_symmetry = bool(span_symmetry)
         self.single_precision = bool(single_precision)
         self.scheme = scheme
@@ -132,9 +167,14 @@ class FreeWake(WakeConvection):
         vel[:, 0] = speed
         induced_velocity(pts, bound_segments, core2, vel)
         near, far = wake.segments(te_line)
-        if near.shape[1]:
+        if self.core_growth_viscosity is not None and near.shape[1]:
+            near_core2, far_core2 = self._grown_cores(wake, core2)
+            induced_velocity_cores(pts, near, near_core2, vel)
+            if far.shape[1]:
+                induced_velocity_cores(pts, far, far_core2, vel)
+        elif near.shape[1]:
             induced_velocity(pts, near, core2, vel)
-        if far.shape[1]:
+        if self.core_growth_viscosity is None and far.shape[1]:
             if self.single_precision:
                 induced_velocity_single(pts, np.ascontiguousarray(far, dtype=np.float32), core2, vel)
             else:
@@ -151,10 +191,39 @@ class FreeWake(WakeConvection):
             full[:, half - 1, 1] = 0.0
         return full.reshape(-1, 3)
 
+    def line_ages(self, wake: WakeBuffer) -> np.ndarray:
+        """The age (s) of wake lines 0..count (line 0, the shed line, is 0), newest first."""
+        ages = np.zeros(wake.count + 1)
+        if self._age.size == wake.capacity:
+            ages[1:] = self._age[wake.slots()]
+        return ages
+
+    def _grown_cores(self, wake: WakeBuffer, core2: float) -> tuple[np.ndarray, np.ndarray]:
+        """Squared cores (m^2) of the near and far segments of ``wake.segments`` (their order:
+        spanwise legs of lines 0 | 1..count, then streamwise legs of rings 1 | 2..count)."""
+        nu = self.core_growth_viscosity
+        assert nu is not None
+        grow = 4.0 * LAMB_OSEEN_ALPHA * nu
+        line = core2 + grow * self.line_ages(wake)  # (count + 1,)
+        ring = 0.5 * (line[:-1] + line[1:])  # rings 1..count, between lines m - 1 and m
+        nc = wake.ny
+        near = np.concatenate([np.full(nc, line[0]), np.full(nc + 1, ring[0])])
+        far = np.concatenate([np.repeat(line[1:], nc), np.repeat(ring[1:], nc + 1)])
+        return near, far
+
     def convect(self, wake, te_line, bound_segments, speed, dt, core2):
         slots = wake.slots()
         npl = wake.ny + 1
+        growing = self.core_growth_viscosity is not None
+        if growing and (wake.version != self._age_version + 1 or self._age.size != wake.capacity):
+            # a wake met for the first time, or reset: line m is taken to be m steps old
+            self._age = np.zeros(wake.capacity)
+            self._age[slots] = (np.arange(wake.count) + 1.0) * dt
         vel = self.velocity(wake, te_line, bound_segments, speed, core2)
+        if growing:
+            self._age[slots] += dt  # every stored line a step older; the shed line, in the next slot, dt
+            self._age[(wake.head + 1) % wake.capacity] = dt
+            self._age_version = wake.version
         self.peak_speed = float(np.sqrt(np.max(np.einsum("ij,ij->i", vel, vel))))
         v_lines = vel[npl:].reshape(wake.count, npl, 3)
         if self.scheme == "euler":
