@@ -157,6 +157,10 @@ class CommitBestCallback(BaseCallback):
         return True
 
 
+#: ``train.py``'s evaluation env is seeded with the run's seed + this (its validation episodes).
+VALIDATION_SEED_OFFSET = 10_000
+
+
 class FixedEpisodesEvalCallback(EvalCallback):
     """SB3's ``EvalCallback`` whose every evaluation runs the same episodes: the evaluation env is
     reseeded with ``validation_seed`` before each one (its first episode starts from that seed, the

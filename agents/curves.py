@@ -9,6 +9,12 @@ Each run folder's evaluations (``EvalCallback``, deterministic, every ``--eval-f
 ``run_config.json``. At each evaluation step that every run of a group reached, the CSV has the number of
 seeds, the mean return and the interval; the figure draws the means, the intervals as bands and the
 ``--reference`` returns (baselines evaluated elsewhere) as horizontal lines.
+
+Each seed of ``train.py`` has validation episodes of its own (the run's seed + 10,000), so raw
+curves mix the seeds' episode luck. With ``--minus-rule`` every evaluation return is taken less the
+task's hand-written rule's return on that run's own validation episodes (run here, once per run,
+from the ``validation_seed`` its ``run_config.json`` records): the curve is then what the learned
+policy adds to the rule, comparable across seeds, and 0 is the rule.
 """
 
 from __future__ import annotations
@@ -57,8 +63,49 @@ def run_label(cfg: dict[str, Any]) -> str:
     return label
 
 
-def group_curves(run_dirs: Sequence[str | Path]) -> dict[tuple[str, str], list[dict[str, Any]]]:
-    """``{(algo, task): [{"run": path, "seed": s, "timesteps": array, "returns": array}, ...]}``."""
+def rule_validation_return(cfg: dict[str, Any]) -> float:
+    """The mean return of the task's rule (:mod:`agents.rules`) on a run's validation episodes: the
+    first from the ``validation_seed`` its sessions record, the next ones from the env's generator
+    after it, ``eval_episodes`` in all, as ``train.py``'s evaluation callback runs them.
+
+    :raises ValueError: for a run that does not record one validation seed (trained before
+        ``train.py`` recorded it, or resumed with another seed), or a task without a rule.
+    """
+    from agents.envs import DEFAULT_ENV_ID, make_env
+    from agents.rules import RULES, rule_for
+
+    seeds = {session.get("validation_seed") for session in cfg.get("sessions", [])}
+    if len(seeds) != 1 or None in seeds:
+        raise ValueError(f"--minus-rule needs a run whose sessions record one validation seed, got "
+                         f"{sorted(map(str, seeds))} (runs trained before train.py recorded it, or resumed "
+                         "with another --seed)")  # fmt: skip
+    if cfg["task"] not in RULES:
+        raise ValueError(f"--minus-rule: the task {cfg['task']!r} has no rule (the rules: {sorted(RULES)})")
+    (seed,) = seeds
+    env = make_env(cfg.get("env_id", DEFAULT_ENV_ID), cfg["task"], cfg.get("env_kwargs") or {},
+                   cfg.get("max_episode_steps"))  # fmt: skip
+    try:
+        rule, total = rule_for(env), 0.0
+        episodes = int(cfg["eval_episodes"])
+        for i in range(episodes):
+            first = int(seed) if i == 0 else None
+            obs, _ = env.reset(seed=first)
+            rule.reset(0 if first is None else first)  # as the residual wrapper resets its rule
+            done = False
+            while not done:
+                obs, reward, terminated, truncated, _ = env.step(rule.predict(obs))
+                total += float(reward)
+                done = terminated or truncated
+    finally:
+        env.close()
+    return total / episodes
+
+
+def group_curves(
+    run_dirs: Sequence[str | Path], minus_rule: bool = False
+) -> dict[tuple[str, str], list[dict[str, Any]]]:
+    """``{(algo, task): [{"run": path, "seed": s, "timesteps": array, "returns": array}, ...]}``; with
+    ``minus_rule`` the returns less :func:`rule_validation_return` (also under ``"rule_return"``)."""
     from agents.evaluate import learning_curve
 
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
@@ -70,9 +117,12 @@ def group_curves(run_dirs: Sequence[str | Path]) -> dict[tuple[str, str], list[d
         if curve["eval_returns"].size == 0:
             raise ValueError(f"{run} has no evaluations (train with --eval-freq > 0)")
         key = (run_label(cfg), str(cfg["task"]))
-        groups.setdefault(key, []).append({"run": Path(run), "seed": cfg.get("seed"),
-                                           "timesteps": curve["eval_timesteps"],
-                                           "returns": curve["eval_returns"]})  # fmt: skip
+        entry = {"run": Path(run), "seed": cfg.get("seed"), "timesteps": curve["eval_timesteps"],
+                 "returns": curve["eval_returns"]}  # fmt: skip
+        if minus_rule:
+            entry["rule_return"] = rule_validation_return(cfg)
+            entry["returns"] = entry["returns"] - entry["rule_return"]
+        groups.setdefault(key, []).append(entry)
     return groups
 
 
@@ -109,7 +159,8 @@ def write_csv(groups: dict[tuple[str, str], list[dict[str, Any]]], path: str | P
 
 
 def plot_curves(groups: dict[tuple[str, str], list[dict[str, Any]]], path: str | Path,
-                references: dict[str, float] | None = None, title: str = "") -> None:  # fmt: skip
+                references: dict[str, float] | None = None, title: str = "",
+                minus_rule: bool = False) -> None:  # fmt: skip
     """The mean evaluation return per algorithm with its 95 % band, and reference lines."""
     import matplotlib
 
@@ -130,7 +181,11 @@ def plot_curves(groups: dict[tuple[str, str], list[dict[str, Any]]], path: str |
     for j, (name, value) in enumerate((references or {}).items()):
         ax.axhline(value, color=f"C{len(groups) + j}", ls="--", lw=1, label=f"{name} ({value:.3g})")
     ax.set_xlabel("environment steps (flapping cycles)")
-    ax.set_ylabel("evaluation return (deterministic)")
+    if minus_rule:
+        ax.axhline(0.0, color="k", lw=1, label="the rule (0)")
+        ax.set_ylabel("evaluation return − the rule's, same episodes")
+    else:
+        ax.set_ylabel("evaluation return (deterministic)")
     ax.set_title(title or "learning curves: mean and 95 % interval over seeds")
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
@@ -156,15 +211,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--figure", type=Path, default=None, help="PNG of the curves (optional)")
     p.add_argument("--reference", type=_reference, action="append", default=[], metavar="NAME=RETURN",
                    help="a baseline's return drawn as a horizontal line (repeatable)")  # fmt: skip
+    p.add_argument("--minus-rule", action="store_true",
+                   help="each return less the task rule's on the run's own validation episodes (the "
+                   "rule is run here once per run); the CSV's returns and the figure are then relative "
+                   "to the rule")  # fmt: skip
     p.add_argument("--title", default="", help="figure title")
     args = p.parse_args(argv)
     try:
-        groups = group_curves(args.runs)
+        groups = group_curves(args.runs, minus_rule=args.minus_rule)
     except ValueError as exc:
         p.error(str(exc))
     rows = write_csv(groups, args.out)
+    if args.minus_rule:
+        for (algo, task), runs in sorted(groups.items()):
+            rules = ", ".join(f"seed {r['seed']}: {r['rule_return']:.3f}" for r in runs)
+            print(f"{algo} {task}: the rule on each run's validation episodes: {rules}")
     if args.figure is not None:
-        plot_curves(groups, args.figure, dict(args.reference), args.title)
+        plot_curves(groups, args.figure, dict(args.reference), args.title, minus_rule=args.minus_rule)
     for algo, task in sorted(groups):
         last = [r for r in rows if r["algo"] == algo and r["task"] == task]
         if last:

@@ -602,6 +602,7 @@ def train(s: TrainSettings, callbacks: Sequence[Any] = ()) -> int:  # noqa: C901
     from stable_baselines3.common.vec_env import VecNormalize
 
     from agents.callbacks import (
+        VALIDATION_SEED_OFFSET,
         AtomicCheckpointCallback,
         CommitBestCallback,
         FixedEpisodesEvalCallback,
@@ -652,7 +653,7 @@ def train(s: TrainSettings, callbacks: Sequence[Any] = ()) -> int:  # noqa: C901
         if s.eval_freq > 0:
             # statistics copied from the training env at each evaluation (EvalCallback syncs them)
             eval_venv = VecNormalize(
-                make_vec_env(1, s.seed + 10_000, vec_env="dummy", **env_args), training=False,
+                make_vec_env(1, s.seed + VALIDATION_SEED_OFFSET, vec_env="dummy", **env_args), training=False,
                 norm_reward=False, norm_obs=norm_kwargs.get("norm_obs", True),
                 clip_obs=norm_kwargs.get("clip_obs", 10.0),
             )  # fmt: skip
@@ -660,7 +661,7 @@ def train(s: TrainSettings, callbacks: Sequence[Any] = ()) -> int:  # noqa: C901
                 eval_venv, n_eval_episodes=s.eval_episodes, eval_freq=max(s.eval_freq // s.n_envs, 1),
                 log_path=str(log_dir / "eval"), best_model_save_path=None, deterministic=True,
                 callback_on_new_best=CommitBestCallback(s.out / "best"), verbose=s.verbose,
-                validation_seed=s.seed + 10_000,
+                validation_seed=s.seed + VALIDATION_SEED_OFFSET,
             ))  # fmt: skip
         use_rich = s.progress_bar and importlib.util.find_spec("rich") is not None
         if s.progress_bar and not use_rich:
@@ -673,6 +674,7 @@ def train(s: TrainSettings, callbacks: Sequence[Any] = ()) -> int:  # noqa: C901
                   "timesteps_requested": s.timesteps, "start_num_timesteps": start_steps,
                   "resumed_from": None if s.resume is None else str(s.resume), "n_envs": s.n_envs,
                   "log_dir": str(log_dir.relative_to(s.out)),
+                  "validation_seed": s.seed + VALIDATION_SEED_OFFSET if s.eval_freq > 0 else None,
                   "hyperparam_overrides": s.hyperparam_overrides}  # fmt: skip
         sessions = [*s.history, record]
         if s.clear_out:  # --overwrite: the old run's checkpoints must not pair with this run

@@ -476,3 +476,45 @@ def test_learning_curves_average_the_seeds_with_a_t_interval(tmp_path):
     assert (tmp_path / "c.png").stat().st_size > 1000
     with pytest.raises(SystemExit):
         curves.main([str(tmp_path), "--out", str(out)])  # not a run folder
+
+
+def test_curves_minus_the_rule_subtract_its_return_on_each_runs_validation_episodes(tmp_path, capsys):
+    """--minus-rule: each run's returns less the rule's on that run's validation episodes (the first
+    from the recorded seed, the next from the env's generator), computed independently here."""
+    from agents import curves
+    from agents.rollout import run_episode
+    from agents.rules import rule_for
+
+    run = tmp_path / "sac0"
+    _fake_run(run, "sac", 0, [(1000, 2.0), (2000, 3.0)])
+    cfg = json.loads((run / "run_config.json").read_text())
+    cfg.update(env_kwargs=TINY_ENV_KWARGS, max_episode_steps=EPISODE, eval_episodes=2)
+    cfg["sessions"][0]["validation_seed"] = 10_000
+    (run / "run_config.json").write_text(json.dumps(cfg))
+    env = tiny_env(task="tag")
+    try:
+        rule = rule_for(env)
+        first = run_episode(env, rule, seed=10_000).episode_return
+        obs, _ = env.reset()  # the second validation episode continues the env's generator
+        rule.reset(0)
+        second, done = 0.0, False
+        while not done:
+            obs, r, terminated, truncated, _ = env.step(rule.predict(obs))
+            second, done = second + r, terminated or truncated
+    finally:
+        env.close()
+    expected = 0.5 * (first + second)
+    groups = curves.group_curves([run], minus_rule=True)
+    (entry,) = groups[("sac", "tag")]
+    assert entry["rule_return"] == pytest.approx(expected, rel=1e-12)
+    np.testing.assert_allclose(entry["returns"], np.array([2.0, 3.0]) - expected, rtol=1e-12)
+    old = tmp_path / "old"
+    _fake_run(old, "sac", 0, [(1000, 2.0)])  # no validation seed recorded
+    with pytest.raises(SystemExit):
+        curves.main([str(old), "--out", str(tmp_path / "c.csv"), "--minus-rule"])
+    assert "--minus-rule needs a run whose sessions record one validation seed" in capsys.readouterr().err
+
+
+def test_train_py_records_the_validation_seed_of_its_evaluations(trained_run):
+    cfg = json.loads((trained_run / "run_config.json").read_text())
+    assert [s["validation_seed"] for s in cfg["sessions"]] == [10_000] * len(cfg["sessions"])
