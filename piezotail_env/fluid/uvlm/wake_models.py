@@ -167,18 +167,16 @@ class FreeWake(WakeConvection):
         vel[:, 0] = speed
         induced_velocity(pts, bound_segments, core2, vel)
         near, far = wake.segments(te_line)
-        if self.core_growth_viscosity is not None and near.shape[1]:
-            near_core2, far_core2 = self._grown_cores(wake, core2)
-            induced_velocity_cores(pts, near, near_core2, vel)
+        if self.core_growth_viscosity is not None:
+            if near.shape[1]:  # an empty wake has no segments (and no ages)
+                for segments, cores in zip((near, far), self._grown_cores(wake, core2), strict=True):
+                    if segments.shape[1]:
+                        induced_velocity_cores(pts, segments, cores, vel)
+        else:
+            if near.shape[1]:
+                induced_velocity(pts, near, core2, vel)
             if far.shape[1]:
-                induced_velocity_cores(pts, far, far_core2, vel)
-        elif near.shape[1]:
-            induced_velocity(pts, near, core2, vel)
-        if self.core_growth_viscosity is None and far.shape[1]:
-            if self.single_precision:
-                induced_velocity_single(pts, np.ascontiguousarray(far, dtype=np.float32), core2, vel)
-            else:
-                induced_velocity(pts, far, core2, vel)
+                self._far_velocity(pts, far, core2, vel)
         vel = vel.reshape(lines.shape[0], half, 3)
         if not self.span_symmetry:
             return vel.reshape(-1, 3)
@@ -190,6 +188,13 @@ class FreeWake(WakeConvection):
         if npl % 2:  # the vertex on y = 0: v = 0 by symmetry
             full[:, half - 1, 1] = 0.0
         return full.reshape(-1, 3)
+
+    def _far_velocity(self, pts: np.ndarray, far: np.ndarray, core2: float, vel: np.ndarray) -> None:
+        """Add the far wake's velocity at ``pts`` to ``vel`` (float32 when ``single_precision``)."""
+        if self.single_precision:
+            induced_velocity_single(pts, np.ascontiguousarray(far, dtype=np.float32), core2, vel)
+        else:
+            induced_velocity(pts, far, core2, vel)
 
     def line_ages(self, wake: WakeBuffer) -> np.ndarray:
         """The age (s) of wake lines 0..count (line 0, the shed line, is 0), newest first."""
