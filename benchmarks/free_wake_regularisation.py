@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 import piezotail_env as pt
+from piezotail_env.fluid.uvlm.solver import DEFAULT_WAKE_LENGTH_CHORDS
 from piezotail_env.fluid.uvlm.wake_models import FreeWake
 
 
@@ -51,7 +52,7 @@ class RecordingFreeWake(FreeWake):
 
 
 def run_case(
-    k: float,
+    frequency_hz: float,
     theta0_deg: float,
     resistance_ohm: float,
     cycles: int,
@@ -60,13 +61,29 @@ def run_case(
     scheme: str,
     steps_per_period: int | None,
     viscosity: float | None = None,
+    wake_length_chords: float = DEFAULT_WAKE_LENGTH_CHORDS,
+    free_length_chords: float | None = None,
+    piezo: bool = True,
 ) -> dict[str, float]:
-    """One coupled free-wake run; its row of the study (see the module docstring)."""
-    cfg = pt.TailConfig()
-    f = cfg.frequency_hz(k)
-    dt = None if steps_per_period is None else 1.0 / (f * steps_per_period)
-    conv = RecordingFreeWake(span_symmetry=True, scheme=scheme, core_growth_viscosity=viscosity)
-    uvlm = {"core_radius": core, "convection_core_radius": convection_core, "wake": conv}
+    """One coupled free-wake run of the unimorph (or, ``piezo=False``, the bare) tail; its row of the
+    study (see the module docstring)."""
+    cfg = pt.TailConfig(piezo=piezo)
+    f = float(frequency_hz)
+    dt = pt.default_time_step(cfg, f) if steps_per_period is None else 1.0 / (f * steps_per_period)
+    free_rows = None
+    if free_length_chords is not None:  # rows of U dt
+        free_rows = max(
+            1, math.ceil(free_length_chords * cfg.chord_m / (cfg.freestream_speed_m_s * dt) - 1e-9)
+        )
+    conv = RecordingFreeWake(
+        span_symmetry=True, scheme=scheme, core_growth_viscosity=viscosity, free_rows=free_rows
+    )
+    uvlm = {
+        "core_radius": core,
+        "convection_core_radius": convection_core,
+        "wake": conv,
+        "wake_length_chords": wake_length_chords,
+    }
     t0 = time.perf_counter()
     try:
         res = pt.simulate(
@@ -154,6 +171,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="grow each wake segment's convection core with its age as a Lamb-Oseen core with this "
         "kinematic viscosity (m^2/s; water at 20 C: 1e-6); default: no growth",
     )
+    p.add_argument(
+        "--wake-length",
+        type=float,
+        default=DEFAULT_WAKE_LENGTH_CHORDS,
+        help=f"wake kept behind the trailing edge (chords, default {DEFAULT_WAKE_LENGTH_CHORDS:g})",
+    )
+    p.add_argument(
+        "--free-length",
+        type=float,
+        default=None,
+        help="free near wake (chords); the wake beyond it is frozen and moves with U_inf (FreeWake's "
+        "free_rows). Default: the whole wake is free",
+    )
     p.add_argument("--out", type=Path, default=Path("free_wake_regularisation.csv"), help="CSV written")
     p.add_argument("--no-progress-bar", action="store_true", help="no progress bar")
     return p
@@ -176,10 +206,12 @@ def main(argv: list[str] | None = None) -> int:
             "core_radius_chords": core,
             "convection_core_radius_chords": conv_core,
             "core_growth_viscosity_m2_s": args.viscosity or 0.0,
+            "wake_length_chords": args.wake_length,
+            "free_length_chords": args.free_length if args.free_length is not None else args.wake_length,
         }
         row.update(
             run_case(
-                args.k,
+                pt.TailConfig().frequency_hz(args.k),
                 args.theta0,
                 args.resistance,
                 args.cycles,
@@ -188,6 +220,8 @@ def main(argv: list[str] | None = None) -> int:
                 args.scheme,
                 args.steps_per_period,
                 args.viscosity,
+                args.wake_length,
+                args.free_length,
             )
         )
         rows.append(row)

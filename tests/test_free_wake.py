@@ -11,7 +11,13 @@ import piezotail_env as pt
 from piezotail_env.fluid.uvlm import UVLMSolver
 from piezotail_env.fluid.uvlm.kernels import induced_velocity, induced_velocity_cores
 from piezotail_env.fluid.uvlm.wake import WakeBuffer
-from piezotail_env.fluid.uvlm.wake_models import LAMB_OSEEN_ALPHA, WATER_KINEMATIC_VISCOSITY_M2_S, FreeWake
+from piezotail_env.fluid.uvlm.wake_models import (
+    BLASIUS_ETA_99,
+    LAMB_OSEEN_ALPHA,
+    WATER_KINEMATIC_VISCOSITY_M2_S,
+    FreeWake,
+    trailing_edge_boundary_layer_m,
+)
 from piezotail_env.kinematics import HarmonicPitch
 from piezotail_env.solvers.reference import CoupledSolver
 
@@ -223,3 +229,101 @@ def test_simulate_passes_solver_options_to_the_fidelity():
         pt.simulate(cfg, 2.0, cycles=2, fluid="uvlm", solver_options={"wake": "free"})
     with pytest.raises(ValueError, match="solver_options must be a dict"):
         pt.simulate(cfg, 2.0, cycles=2, fluid="uvlm", solver_options=[("wake", "free")])
+
+
+class _FrozenProbe(FreeWake):
+    """The all-free convection, which at the step with ``at`` stored rows also evaluates the
+    velocity with a frozen far wake beyond ``free`` rows, and keeps the wake lines before and after
+    a frozen convection of a copy of that wake."""
+
+    def __init__(self, at, free):
+        super().__init__(span_symmetry=True)
+        self.at, self.free = at, free
+        self.seen = None
+
+    def convect(self, wake, te_line, bound_segments, speed, dt, core2):
+        if wake.count == self.at:
+            frozen = FreeWake(span_symmetry=True, free_rows=self.free)
+            before = wake.ordered_lines(te_line)
+            copy = WakeBuffer(wake.capacity, wake.ny)
+            copy.lines[:], copy.gamma[:] = wake.lines, wake.gamma
+            copy.head, copy.count, copy.version = wake.head, wake.count, wake.version
+            frozen.convect(copy, te_line, bound_segments, speed, dt, core2)
+            self.seen = (
+                FreeWake(span_symmetry=True).velocity(wake, te_line, bound_segments, speed, core2),
+                frozen.velocity(wake, te_line, bound_segments, speed, core2),
+                before[1:],
+                copy.lines[copy.slots()],
+                speed * dt,
+            )
+        return super().convect(wake, te_line, bound_segments, speed, dt, core2)
+
+
+def test_a_frozen_far_wake_moves_with_the_free_stream_and_leaves_the_free_lines_exact():
+    """A coupled unimorph run, k = 6, 8 deg, at 60 stored rows: with 20 free rows the shed line and
+    the 20 newest lines get the all-pairs velocity to round-off (the frozen lines still act on
+    them), the 40 older ones the free stream (U, 0, 0), and a convection moves those by U dt
+    exactly."""
+    cfg = pt.TailConfig()
+    f = cfg.frequency_hz(6.0)
+    dt = pt.default_time_step(cfg, f)
+    th, thd, thdd = HarmonicPitch(math.radians(8.0), f, ramp_time_s=1.0 / f).evaluate(dt * np.arange(62))
+    s = CoupledSolver(cfg, 2e4, dt, fluid="uvlm", wake="free")
+    probe = _FrozenProbe(60, 20)
+    s.uvlm.wake_convection = probe
+    s.reset(thdd[0])
+    s.advance(th[1:], thd[1:], thdd[1:])
+    exact, frozen, before, after, step = probe.seen
+    npl = cfg.n_spanwise + 1
+    n_free = 21 * npl  # the shed line and 20 stored lines
+    scale = np.abs(exact).max()
+    np.testing.assert_allclose(frozen[:n_free], exact[:n_free], rtol=0, atol=1e-13 * scale)
+    np.testing.assert_array_equal(
+        frozen[n_free:], np.tile([cfg.freestream_speed_m_s, 0.0, 0.0], (40 * npl, 1))
+    )
+    assert np.abs(exact[n_free:, 2]).max() > 1e-3 * scale  # the all-free lines do move across
+    np.testing.assert_allclose(after[20:] - before[20:], np.broadcast_to([step, 0.0, 0.0], (40, npl, 3)),
+                               rtol=0, atol=1e-15)  # fmt: skip
+    assert np.abs(after[:20] - before[:20] - [step, 0.0, 0.0]).max() > 1e-3 * step
+
+
+def test_free_rows_covering_the_whole_wake_is_the_all_free_wake_bit_for_bit():
+    s, plain = _free_wake_run(30, core_radius=1e-2)
+    _, covered = _free_wake_run(
+        30, core_radius=1e-2, wake=FreeWake(span_symmetry=True, free_rows=s.uvlm.wake.capacity)
+    )
+    np.testing.assert_array_equal(plain.thrust, covered.thrust)
+    _, frozen = _free_wake_run(30, core_radius=1e-2, wake=FreeWake(span_symmetry=True, free_rows=10))
+    assert not np.array_equal(plain.thrust, frozen.thrust)
+    for bad in (0, -3, 2.5, True, "10"):
+        with pytest.raises(ValueError, match="free_rows must be an integer >= 1"):
+            FreeWake(free_rows=bad)
+
+
+def test_the_boundary_layer_core_is_blasius_delta_99_at_the_trailing_edge():
+    """The Blasius equation f''' + f f'' / 2 = 0 (f = f' = 0 at the wall, f' -> 1), solved by
+    shooting, reaches u / U = 0.99 at eta = 4.9099 (the constant, to 1e-3); for Table 1's tail in
+    water (Re_c = 2.97e4) delta_99 = 0.0285 c."""
+    from scipy.integrate import solve_ivp
+    from scipy.optimize import brentq
+
+    def edge_speed(f2):
+        sol = solve_ivp(
+            lambda _, y: [y[1], y[2], -0.5 * y[0] * y[2]], (0.0, 12.0), [0.0, 0.0, f2], rtol=1e-10, atol=1e-12
+        )
+        return sol.y[1, -1] - 1.0
+
+    f2 = brentq(edge_speed, 0.2, 0.5, xtol=1e-12)
+    assert f2 == pytest.approx(0.33206, abs=1e-5)  # the wall shear of the textbooks
+    sol = solve_ivp(lambda _, y: [y[1], y[2], -0.5 * y[0] * y[2]], (0.0, 12.0), [0.0, 0.0, f2], rtol=1e-10,
+                    atol=1e-12, dense_output=True)  # fmt: skip
+    eta99 = brentq(lambda eta: sol.sol(eta)[1] - 0.99, 3.0, 7.0, xtol=1e-10)
+    assert eta99 == pytest.approx(BLASIUS_ETA_99, abs=1e-3)
+    cfg = pt.TailConfig()
+    d99 = trailing_edge_boundary_layer_m(
+        cfg.chord_m, cfg.freestream_speed_m_s, WATER_KINEMATIC_VISCOSITY_M2_S
+    )
+    assert d99 / cfg.chord_m == pytest.approx(0.0285, abs=5e-5)
+    for bad in (0.0, -1.0, math.inf, True):
+        with pytest.raises(ValueError, match="speed_m_s must be a positive finite number"):
+            trailing_edge_boundary_layer_m(0.09, bad, 1e-6)

@@ -18,6 +18,7 @@ Adding a wake model is one class here and one entry of :data:`WAKE_CONVECTIONS`
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from typing import ClassVar
 
@@ -36,6 +37,7 @@ from piezotail_env.fluid.uvlm.wake import WakeBuffer, wake_groups
 __all__ = [
     "LAMB_OSEEN_ALPHA",
     "WATER_KINEMATIC_VISCOSITY_M2_S",
+    "BLASIUS_ETA_99",
     "WAKE_CONVECTIONS",
     "CoarsenedWakeInfluence",
     "ExactWakeInfluence",
@@ -44,6 +46,7 @@ __all__ = [
     "WakeConvection",
     "WakeInfluence",
     "make_convection",
+    "trailing_edge_boundary_layer_m",
 ]
 
 
@@ -90,6 +93,24 @@ LAMB_OSEEN_ALPHA = 1.25643
 #: Kinematic viscosity of fresh water at 20 deg C (m^2/s), for a core that grows by viscous
 #: diffusion (Table 1 gives the density, 1000 kg/m^3, of water at room temperature).
 WATER_KINEMATIC_VISCOSITY_M2_S = 1.0e-6
+#: Blasius boundary layer: u / U = 0.99 at eta = y sqrt(U / (nu x)) = 4.9099 (the similarity
+#: solution of 2 f''' + f f'' = 0; tests/test_free_wake.py solves it).
+BLASIUS_ETA_99 = 4.9099
+
+
+def trailing_edge_boundary_layer_m(chord_m: float, speed_m_s: float, viscosity_m2_s: float) -> float:
+    """The laminar (Blasius) boundary layer's 99 % thickness at the trailing edge, delta_99 =
+    4.91 c / sqrt(Re_c), Re_c = U c / nu (m).
+
+    The wake sheet's vorticity leaves the trailing edge spread over the two boundary layers, a
+    shear layer about 2 delta_99 thick; a vortex core of radius delta_99 is the free wake's
+    convection core with that physical basis (docs/validation.md; Re_c = 3.0e4 for Table 1's tail
+    in water, laminar, delta_99 = 0.0285 c).
+    """
+    for name, value in (("chord_m", chord_m), ("speed_m_s", speed_m_s), ("viscosity_m2_s", viscosity_m2_s)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0.0 < value < math.inf):
+            raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+    return BLASIUS_ETA_99 * chord_m / math.sqrt(speed_m_s * chord_m / viscosity_m2_s)
 
 
 class FreeWake(WakeConvection):
@@ -116,8 +137,16 @@ class FreeWake(WakeConvection):
         eddy-viscosity factor delta = 1), for the convection only. A line's age counts from the
         step it was shed; a streamwise segment has the mean age of its two lines. Float64 only.
 
-    After each :meth:`convect`, :attr:`peak_speed` is the largest speed (m/s) of any wake vertex
-    or shed-line vertex in that step: a blow-up diagnostic (docs/validation.md).
+    :param free_rows: None (default): every stored line is free. An integer n >= 1: only the shed
+        line and the n newest stored lines move with the local velocity; the older lines, a
+        frozen far wake, move with the free stream (x += U dt, as :class:`PrescribedWake`'s) but
+        still act on the free ones and on the body. The wake-wake cost per step falls from
+        (count + 1) to (n + 1) target lines (OLAF's ``nNWPanelsFree``, whose frozen part moves
+        with a decaying mean induced velocity instead; docs/validation.md). n >= the wake's
+        capacity is the all-free wake, bit for bit.
+
+    After each :meth:`convect`, :attr:`peak_speed` is the largest speed (m/s) of any wake vertex or
+    shed-line vertex in that step: a blow-up diagnostic (docs/validation.md).
     """
 
     name = "free"
@@ -129,7 +158,14 @@ class FreeWake(WakeConvection):
         single_precision: bool = False,
         scheme: str = "euler",
         core_growth_viscosity: float | None = None,
+        free_rows: int | None = None,
     ) -> None:
+        if free_rows is not None and (
+            isinstance(free_rows, bool) or not isinstance(free_rows, (int, np.integer)) or free_rows < 1
+        ):
+            raise ValueError(f"free_rows must be an integer >= 1 (wake rows that move freely) or None, "
+                             f"got {free_rows!r}")  # fmt: skip
+        self.free_rows = None if free_rows is None else int(free_rows)
         if scheme not in self.SCHEMES:
             raise ValueError(f"scheme must be one of {self.SCHEMES}, got {scheme!r}")
         if core_growth_viscosity is not None:
@@ -157,10 +193,28 @@ class FreeWake(WakeConvection):
     def velocity(self, wake: WakeBuffer, te_line: np.ndarray, bound_segments: np.ndarray, speed: float,
                  core2: float) -> np.ndarray:  # fmt: skip
         """The velocity (m/s) at the shed line and every stored line, ((count + 1) (Ny + 1), 3),
-        newest first."""
-        slots = wake.slots()
+        newest first; the free stream (U, 0, 0) at the lines of a frozen far wake."""
+        free = self.n_free(wake)
+        if free < wake.count:
+            out = np.zeros(((wake.count + 1) * (wake.ny + 1), 3))
+            out[:, 0] = speed
+            out[: (free + 1) * (wake.ny + 1)] = self._free_velocity(
+                wake, te_line, bound_segments, speed, core2, free
+            )
+            return out
+        return self._free_velocity(wake, te_line, bound_segments, speed, core2, wake.count)
+
+    def n_free(self, wake: WakeBuffer) -> int:
+        """How many of the stored lines move freely (the rest are the frozen far wake)."""
+        return wake.count if self.free_rows is None else min(wake.count, self.free_rows)
+
+    def _free_velocity(self, wake: WakeBuffer, te_line: np.ndarray, bound_segments: np.ndarray,
+                       speed: float, core2: float, free: int) -> np.ndarray:  # fmt: skip
+        """The local velocity (m/s) at the shed line and the ``free`` newest stored lines,
+        ((free + 1) (Ny + 1), 3), induced by the bound lattice and the whole wake."""
+        slots = wake.slots()[:free]
         npl = wake.ny + 1
-        lines = np.concatenate([te_line[None], wake.lines[slots]], axis=0)  # (count + 1, Ny + 1, 3)
+        lines = np.concatenate([te_line[None], wake.lines[slots]], axis=0)  # (free + 1, Ny + 1, 3)
         half = (npl + 1) // 2 if self.span_symmetry else npl  # j = 0 .. Ny/2: y <= 0
         pts = np.ascontiguousarray(lines[:, :half].reshape(-1, 3))
         vel = np.zeros_like(pts)
