@@ -64,10 +64,13 @@ def run_case(
     wake_length_chords: float = DEFAULT_WAKE_LENGTH_CHORDS,
     free_length_chords: float | None = None,
     piezo: bool = True,
+    lattice: tuple[int, int] | None = None,
 ) -> dict[str, float]:
     """One coupled free-wake run of the unimorph (or, ``piezo=False``, the bare) tail; its row of the
     study (see the module docstring)."""
     cfg = pt.TailConfig(piezo=piezo)
+    if lattice is not None:
+        cfg = cfg.replace(n_chordwise=lattice[0], n_spanwise=lattice[1])
     f = float(frequency_hz)
     dt = pt.default_time_step(cfg, f) if steps_per_period is None else 1.0 / (f * steps_per_period)
     free_rows = None
@@ -184,6 +187,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="free near wake (chords); the wake beyond it is frozen and moves with U_inf (FreeWake's "
         "free_rows). Default: the whole wake is free",
     )
+    p.add_argument(
+        "--lattice",
+        type=int,
+        nargs=2,
+        metavar=("NX", "NY"),
+        default=None,
+        help="bound lattice N_x N_y (default: Table 1's 8 x 10)",
+    )
     p.add_argument("--out", type=Path, default=Path("free_wake_regularisation.csv"), help="CSV written")
     p.add_argument("--no-progress-bar", action="store_true", help="no progress bar")
     return p
@@ -208,6 +219,7 @@ def main(argv: list[str] | None = None) -> int:
             "core_growth_viscosity_m2_s": args.viscosity or 0.0,
             "wake_length_chords": args.wake_length,
             "free_length_chords": args.free_length if args.free_length is not None else args.wake_length,
+            "lattice": "x".join(map(str, args.lattice)) if args.lattice else "8x10",
         }
         row.update(
             run_case(
@@ -222,6 +234,7 @@ def main(argv: list[str] | None = None) -> int:
                 args.viscosity,
                 args.wake_length,
                 args.free_length,
+                lattice=tuple(args.lattice) if args.lattice else None,
             )
         )
         rows.append(row)

@@ -177,17 +177,16 @@ def _free_wake_run(n_steps, **uvlm_options):
 def test_the_convection_core_moves_the_wake_and_leaves_the_body_on_its_own_core():
     """``convection_core_radius`` is the core of the velocity that convects the free wake only: the
     convection sees (r_conv c)^2, the body's influence matrix keeps core_radius; left out, it is
-    core_radius, bit for bit; a larger one slows the sheet's self-induction (peak vertex speed)."""
+    core_radius on a bare UVLMSolver; a larger one slows the sheet's self-induction."""
     c = pt.TailConfig().chord_m
     probe = _CoreProbe()
     s, regularised = _free_wake_run(24, core_radius=1e-2, convection_core_radius=5e-2, wake=probe)
     assert probe.cores == [pytest.approx((5e-2 * c) ** 2)] * 24
     assert s.uvlm.core_radius_squared == pytest.approx((1e-2 * c) ** 2)
-    _, plain = _free_wake_run(24, core_radius=1e-2)
-    _, same = _free_wake_run(24, core_radius=1e-2, convection_core_radius=1e-2)
-    np.testing.assert_array_equal(plain.thrust, same.thrust)
+    _, plain = _free_wake_run(24, core_radius=1e-2, convection_core_radius=1e-2)
     assert not np.array_equal(plain.thrust, regularised.thrust)
     assert probe.peak_speed > 0.0
+    assert UVLMSolver(pt.TailConfig(), wake="free", core_radius=1e-2).convection_core_radius == 1e-2
 
 
 def test_on_the_coupled_tail_each_wake_line_ages_one_step_per_step_and_its_core_grows():
@@ -327,3 +326,27 @@ def test_the_boundary_layer_core_is_blasius_delta_99_at_the_trailing_edge():
     for bad in (0.0, -1.0, math.inf, True):
         with pytest.raises(ValueError, match="speed_m_s must be a positive finite number"):
             trailing_edge_boundary_layer_m(0.09, bad, 1e-6)
+
+
+def test_the_coupled_free_wake_defaults_to_the_converged_settings():
+    """CoupledSolver(wake="free") takes the body core 1e-2 c, the trailing-edge boundary layer's
+    delta_99 as convection core, span symmetry and a frozen far wake beyond 1 chord; uvlm_options
+    override them; a Reynolds number too low for a thin boundary layer is refused."""
+    cfg = pt.TailConfig()
+    dt = pt.default_time_step(cfg, 7.0)
+    s = CoupledSolver(cfg, 2e4, dt, fluid="uvlm", wake="free")
+    d99 = trailing_edge_boundary_layer_m(
+        cfg.chord_m, cfg.freestream_speed_m_s, WATER_KINEMATIC_VISCOSITY_M2_S
+    )
+    assert s.uvlm.core_radius == 1e-2
+    assert s.uvlm.convection_core_radius == pytest.approx(d99 / cfg.chord_m, rel=1e-12)
+    conv = s.uvlm.wake_convection
+    assert isinstance(conv, FreeWake) and conv.span_symmetry
+    assert conv.free_rows == math.ceil(cfg.chord_m / (cfg.freestream_speed_m_s * dt) - 1e-9)
+    assert conv.free_rows < s.uvlm.wake_capacity  # 1 of the 3 chords
+    own = CoupledSolver(cfg, 2e4, dt, fluid="uvlm", wake="free",
+                        uvlm_options={"convection_core_radius": 0.1, "wake": FreeWake()})  # fmt: skip
+    assert own.uvlm.convection_core_radius == 0.1 and own.uvlm.wake_convection.free_rows is None
+    slow = cfg.replace(freestream_speed_m_s=1e-3)  # Re_c = 90
+    with pytest.raises(ValueError, match="a free wake needs a chord Reynolds number"):
+        CoupledSolver(slow, 2e4, dt, fluid="uvlm", wake="free")

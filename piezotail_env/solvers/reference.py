@@ -82,7 +82,11 @@ class CoupledSolver:
     :param load_resistance_ohm: R (Ohm); may be changed between steps (:meth:`set_load_resistance`).
     :param dt: time step (s).
     :param fluid: "none" (in vacuo) or "uvlm".
-    :param wake: "prescribed" (free-stream convection, default) or "free" (UVLM only).
+    :param wake: "prescribed" (free-stream convection, default) or "free" (UVLM only): the
+        converged free wake of docs/validation.md
+        (:func:`~piezotail_env.fluid.uvlm.wake_models.free_wake_options`: body core 1e-2 c,
+        convection core delta_99 of the trailing-edge boundary layer, span symmetry, frozen beyond
+        1 chord); ``uvlm_options`` override any of these.
     :param uvlm_options: extra keyword arguments of :class:`~piezotail_env.fluid.uvlm.UVLMSolver`
         (``wake_length_chords``, ``core_radius``, ``convection_core_radius``,
         ``far_wake_coarsening``, ...); ``"wake"`` may give the convection object itself (e.g.
@@ -116,12 +120,14 @@ class CoupledSolver:
         if fluid == "uvlm":
             from piezotail_env.fluid.uvlm import UVLMSolver
             from piezotail_env.fluid.uvlm.jacobian import FluidJacobian
+            from piezotail_env.fluid.uvlm.wake_models import free_wake_options
 
             opts: dict[str, Any] = {"reuse_wake_velocity": True}
             if wake == "free":
-                # a free wake rolls up: its filaments approach each other and the collocation
-                # points, and needs the larger core of the validation study (docs/validation.md)
-                opts["core_radius"] = 1e-2
+                # the converged free wake of docs/validation.md: a body core of 1e-2 c (its
+                # filaments pass near the collocation points as it rolls up), the trailing-edge
+                # boundary layer as the convection core, frozen beyond 1 chord
+                opts.update(free_wake_options(config.chord_m, config.freestream_speed_m_s, self.dt))
             opts.update(uvlm_options or {})
             convection = opts.pop("wake", wake)
             if getattr(convection, "name", convection) != wake:

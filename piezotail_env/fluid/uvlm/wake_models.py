@@ -38,6 +38,9 @@ __all__ = [
     "LAMB_OSEEN_ALPHA",
     "WATER_KINEMATIC_VISCOSITY_M2_S",
     "BLASIUS_ETA_99",
+    "FREE_WAKE_CORE_RADIUS_CHORDS",
+    "FREE_WAKE_FREE_LENGTH_CHORDS",
+    "MIN_FREE_WAKE_REYNOLDS",
     "WAKE_CONVECTIONS",
     "CoarsenedWakeInfluence",
     "ExactWakeInfluence",
@@ -45,6 +48,7 @@ __all__ = [
     "PrescribedWake",
     "WakeConvection",
     "WakeInfluence",
+    "free_wake_options",
     "make_convection",
     "trailing_edge_boundary_layer_m",
 ]
@@ -111,6 +115,40 @@ def trailing_edge_boundary_layer_m(chord_m: float, speed_m_s: float, viscosity_m
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0.0 < value < math.inf):
             raise ValueError(f"{name} must be a positive finite number, got {value!r}")
     return BLASIUS_ETA_99 * chord_m / math.sqrt(speed_m_s * chord_m / viscosity_m2_s)
+
+
+#: The free wake's body core (fraction of the chord): its filaments pass near the collocation
+#: points as the sheet rolls up (docs/validation.md: 1e-3 c against 1e-2 c moves loads < 1.5 %).
+FREE_WAKE_CORE_RADIUS_CHORDS = 1e-2
+#: The free near wake of the converged free wake (chords); beyond it the wake is frozen
+#: (docs/validation.md: freezing beyond 1 c moves thrust and harvest by < 0.2 % at k = 6).
+FREE_WAKE_FREE_LENGTH_CHORDS = 1.0
+#: The smallest chord Reynolds number U c / nu for which the free wake's boundary-layer core is
+#: defined: below it delta_99 exceeds half the chord and the layer is not thin.
+MIN_FREE_WAKE_REYNOLDS = 100.0
+
+
+def free_wake_options(
+    chord_m: float, speed_m_s: float, dt: float, viscosity_m2_s: float = WATER_KINEMATIC_VISCOSITY_M2_S
+) -> dict:
+    """``UVLMSolver`` options of the converged free wake (docs/validation.md, "A convection core with
+    a physical basis"): the body core :data:`FREE_WAKE_CORE_RADIUS_CHORDS`, the convection core
+    delta_99 of the trailing-edge boundary layer (:func:`trailing_edge_boundary_layer_m`), span
+    symmetry and a frozen far wake beyond :data:`FREE_WAKE_FREE_LENGTH_CHORDS` chords.
+
+    :param dt: the solver's time step (s), which sets the rows of the free near wake.
+    """
+    reynolds = speed_m_s * chord_m / viscosity_m2_s
+    if not reynolds >= MIN_FREE_WAKE_REYNOLDS:
+        raise ValueError(f"a free wake needs a chord Reynolds number U c / nu >= {MIN_FREE_WAKE_REYNOLDS:g} "
+                         f"(a thin trailing-edge boundary layer), got {reynolds:.3g}")  # fmt: skip
+    core = trailing_edge_boundary_layer_m(chord_m, speed_m_s, viscosity_m2_s) / chord_m
+    rows = max(1, math.ceil(FREE_WAKE_FREE_LENGTH_CHORDS * chord_m / (speed_m_s * dt) - 1e-9))
+    return {
+        "core_radius": FREE_WAKE_CORE_RADIUS_CHORDS,
+        "convection_core_radius": core,
+        "wake": FreeWake(span_symmetry=True, free_rows=rows),
+    }
 
 
 class FreeWake(WakeConvection):
