@@ -5,7 +5,8 @@ holds one of each and never branches on a wake flag.
 * :class:`PrescribedWake`: every wake line moves with the free stream, U dt per step;
 * :class:`FreeWake`: every wake line moves with the local velocity (free stream + bound lattice +
   wake; forward Euler or Adams-Bashforth 2; all-pairs cost per step, optionally from the y <= 0
-  half and with the far wake in float32);
+  half, with the far wake in float32 and with the wake frozen beyond ``free_rows``;
+  :func:`free_wake_options` gives the converged settings);
 * :class:`ExactWakeInfluence`: every stored ring acts on the body;
 * :class:`CoarsenedWakeInfluence`: for the induced velocity on the body the rings are amalgamated
   into geometric groups (:func:`~piezotail_env.fluid.uvlm.wake.wake_groups`), each one ring with the
