@@ -2,6 +2,7 @@
 
     python benchmarks/bench_scaleout.py --quick            # the reduced grid (about 1 minute serially)
     python benchmarks/bench_scaleout.py                    # the full one (about 15 minutes serially)
+    python benchmarks/bench_scaleout.py --workers 2 --wakes prescribed,free   # both wakes, same run
 
 Each run is ``piezotail reproduce --workers W`` in a fresh process pinned to the first W cores
 (``os.sched_setaffinity``). While it runs, the CPU use of every other process on the machine is
@@ -67,10 +68,11 @@ def _wait_idle(limit_s: float) -> float:
     return load
 
 
-def run(workers: int, quick: bool, out: Path) -> dict:
+def run(workers: int, quick: bool, out: Path, wake: str = "prescribed") -> dict:
     """One ``piezotail reproduce`` on ``workers`` pinned cores; its timings and the background."""
     cores = sorted(os.sched_getaffinity(0))[:workers]
-    argv = [sys.executable, "-m", "piezotail_env", "reproduce", "--out", str(out), "--workers", str(workers)]
+    argv = [sys.executable, "-m", "piezotail_env", "reproduce", "--out", str(out), "--workers", str(workers),
+            "--wake", wake]  # fmt: skip
     if quick:
         argv.append("--quick")
     t0 = time.perf_counter()
@@ -88,7 +90,7 @@ def run(workers: int, quick: bool, out: Path) -> dict:
     t = meta["timings_s"]
     runs = t["sweep_runs"] + t.get("fig04_runs", 0.0)
     background = sum(samples) / max(len(samples), 1)
-    return {"workers": workers, "runs": meta["runs"], "wall_s": wall, "timings_s": t,
+    return {"workers": workers, "wake": wake, "runs": meta["runs"], "wall_s": wall, "timings_s": t,
             "outside_runs_s": t["total"] - runs, "background_cores": background}  # fmt: skip
 
 
@@ -98,39 +100,56 @@ def main() -> int:
     p.add_argument("--workers", default="1,2", help="worker counts, comma-separated (default 1,2)")
     p.add_argument("--wait-idle", type=float, default=0.0, metavar="S",
                    help="wait at most S seconds for a quiet machine before each run (default 0)")  # fmt: skip
+    p.add_argument("--wakes", default="prescribed",
+                   help="UVLM wakes of reproduce --wake, comma-separated: prescribed, free "
+                   "(default prescribed)")  # fmt: skip
     p.add_argument("--json", type=Path, default=None, help="also write the results to this JSON file")
+    p.add_argument("--keep", type=Path, default=None, metavar="DIR",
+                   help="keep each reproduce's figures and CSVs under DIR/WAKE-wW (default: a temporary "
+                   "directory, deleted)")  # fmt: skip
     args = p.parse_args()
     counts = [int(x) for x in args.workers.split(",")]
+    wakes = args.wakes.split(",")
+    bad = [w for w in wakes if w not in ("prescribed", "free")]
+    if bad:
+        p.error(f"--wakes takes prescribed and free, got {bad}")
     results = []
-    with tempfile.TemporaryDirectory(prefix="bench-scaleout-") as tmp:
-        for w in counts:
-            if args.wait_idle > 0:
-                _wait_idle(args.wait_idle)
-            results.append(run(w, args.quick, Path(tmp) / f"w{w}"))
-            r = results[-1]
-            timings = {k: round(v, 2) for k, v in r["timings_s"].items()}
-            print(f"workers {w}: {r['wall_s']:.1f} s, background {r['background_cores']:.2f} cores, "
-                  f"timings {json.dumps(timings)}", flush=True)  # fmt: skip
-    t1 = next(r for r in results if r["workers"] == 1)
+    with tempfile.TemporaryDirectory(prefix="bench-scaleout-") as scratch:
+        tmp = scratch if args.keep is None else args.keep
+        for wake in wakes:
+            for w in counts:
+                if args.wait_idle > 0:
+                    _wait_idle(args.wait_idle)
+                results.append(run(w, args.quick, Path(tmp) / f"{wake}-w{w}", wake))
+                r = results[-1]
+                timings = {k: round(v, 2) for k, v in r["timings_s"].items()}
+                print(f"{wake} wake, workers {w}: {r['wall_s']:.1f} s, background "
+                      f"{r['background_cores']:.2f} cores, timings {json.dumps(timings)}",
+                      flush=True)  # fmt: skip
     print(
-        "\n| workers | wall (s) | speedup | cluster start (s) | sweep runs (s) | fig. 4 runs (s) | "
+        "\n| wake | workers | wall (s) | speedup | cluster start (s) | sweep runs (s) | fig. 4 runs (s) | "
         "figures and files (s) | background (cores) |"
     )
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in results:
         t = r["timings_s"]
-        print(f"| {r['workers']} | {r['wall_s']:.1f} | {t1['wall_s'] / r['wall_s']:.2f} | "
+        t1 = next((q for q in results if q["workers"] == 1 and q["wake"] == r["wake"]), None)
+        speedup = f"{t1['wall_s'] / r['wall_s']:.2f}" if t1 else "-"
+        print(f"| {r['wake']} | {r['workers']} | {r['wall_s']:.1f} | {speedup} | "
               f"{t['cluster_start']:.1f} | {t['sweep_runs']:.1f} | {t.get('fig04_runs', 0.0):.1f} | "
               f"{t['figures_and_files']:.1f} | {r['background_cores']:.2f} |")  # fmt: skip
-    print(
-        f"\nmeasured serial fraction (1 worker, no run in progress): "
-        f"{t1['outside_runs_s']:.1f} s of {t1['wall_s']:.1f} s = {t1['outside_runs_s'] / t1['wall_s']:.3f}"
-    )
-    for r in results:
-        w = r["workers"]
-        if w > 1:
-            f = (w * r["wall_s"] / t1["wall_s"] - 1) / (w - 1)
-            print(f"Amdahl serial fraction from 1 and {w} workers: {f:.3f}")
+    for wake in wakes:
+        t1 = next((q for q in results if q["workers"] == 1 and q["wake"] == wake), None)
+        if t1 is None:
+            continue
+        frac = t1["outside_runs_s"] / t1["wall_s"]
+        print(f"\n{wake} wake: measured serial fraction (1 worker, no run in progress): "
+              f"{t1['outside_runs_s']:.1f} s of {t1['wall_s']:.1f} s = {frac:.3f}")  # fmt: skip
+        for r in results:
+            w = r["workers"]
+            if w > 1 and r["wake"] == wake:
+                f = (w * r["wall_s"] / t1["wall_s"] - 1) / (w - 1)
+                print(f"Amdahl serial fraction from 1 and {w} workers: {f:.3f}")
     if args.json is not None:
         args.json.write_text(json.dumps(results, indent=2))
     return 0

@@ -65,6 +65,8 @@ def run_case(
     free_length_chords: float | None = None,
     piezo: bool = True,
     lattice: tuple[int, int] | None = None,
+    float32: str = "off",
+    stride: int = 1,
 ) -> dict[str, float]:
     """One coupled free-wake run of the unimorph (or, ``piezo=False``, the bare) tail; its row of the
     study (see the module docstring)."""
@@ -79,13 +81,15 @@ def run_case(
             1, math.ceil(free_length_chords * cfg.chord_m / (cfg.freestream_speed_m_s * dt) - 1e-9)
         )
     conv = RecordingFreeWake(
-        span_symmetry=True, scheme=scheme, core_growth_viscosity=viscosity, free_rows=free_rows
-    )
+        span_symmetry=True, scheme=scheme, core_growth_viscosity=viscosity, free_rows=free_rows,
+        single_precision=float32 != "off", stride=stride,
+    )  # fmt: skip
     uvlm = {
         "core_radius": core,
         "convection_core_radius": convection_core,
         "wake": conv,
         "wake_length_chords": wake_length_chords,
+        "far_wake_single_precision": float32 == "all",
     }
     t0 = time.perf_counter()
     try:
@@ -195,6 +199,19 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="bound lattice N_x N_y (default: Table 1's 8 x 10)",
     )
+    p.add_argument(
+        "--float32",
+        choices=("off", "convection", "all"),
+        default="off",
+        help="the far wake in float32: off (default), for the wake's convection only, or for the "
+        "convection and the body (the default of wake='free')",
+    )
+    p.add_argument(
+        "--stride",
+        type=int,
+        default=1,
+        help="free lines per velocity evaluation (FreeWake's stride; default 1 = every line)",
+    )
     p.add_argument("--out", type=Path, default=Path("free_wake_regularisation.csv"), help="CSV written")
     p.add_argument("--no-progress-bar", action="store_true", help="no progress bar")
     return p
@@ -220,6 +237,8 @@ def main(argv: list[str] | None = None) -> int:
             "wake_length_chords": args.wake_length,
             "free_length_chords": args.free_length if args.free_length is not None else args.wake_length,
             "lattice": "x".join(map(str, args.lattice)) if args.lattice else "8x10",
+            "float32": args.float32,
+            "stride": args.stride,
         }
         row.update(
             run_case(
@@ -235,6 +254,8 @@ def main(argv: list[str] | None = None) -> int:
                 args.wake_length,
                 args.free_length,
                 lattice=tuple(args.lattice) if args.lattice else None,
+                float32=args.float32,
+                stride=args.stride,
             )
         )
         rows.append(row)

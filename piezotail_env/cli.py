@@ -325,6 +325,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rp.add_argument("--quick", action="store_true", help="a reduced grid with fewer cycles (minutes)")
     rp.add_argument(
+        "--wake",
+        choices=WAKE_MODELS,
+        default="prescribed",
+        help="UVLM wake of every run: 'prescribed' = convected with the free stream (default), 'free' = "
+        "the converged free wake (docs/validation.md; about 2x the prescribed run time)",
+    )
+    rp.add_argument(
         "--resume",
         action="store_true",
         help="take the runs an interrupted reproduce into the same --out finished (journalled there as "
@@ -675,7 +682,7 @@ def _run_reproduce(args: argparse.Namespace, cfg: TailConfig) -> int:
 
     try:
         meta = reproduce(args.out, quick=args.quick, workers=args.workers, resume=args.resume,
-                         client=args.client)  # fmt: skip
+                         client=args.client, wake=args.wake)  # fmt: skip
     except KeyboardInterrupt:
         print(f"piezotail: interrupted; the finished runs are journalled in {args.out}: run the same "
               "command with --resume to do the rest", file=sys.stderr)  # fmt: skip

@@ -4,7 +4,8 @@ One sweep over reduced frequency k (bare and unimorph) and load resistance R (un
 figure but fig. 4 (four runs of their own that keep the wake); each figure is written as a PNG and
 a CSV (units in the column names) under ``out/``, with ``reproduce.json`` holding the
 configuration, the grids and the run time. ``quick=True`` runs a reduced grid (the test suite uses
-it).
+it); ``wake="free"`` runs every UVLM case with the converged free wake (docs/validation.md) instead of
+the prescribed default.
 """
 
 from __future__ import annotations
@@ -39,12 +40,14 @@ def _grid(quick: bool) -> tuple[tuple[float, ...], tuple[float, ...], int]:
     return PAPER_REDUCED_FREQUENCIES, PAPER_RESISTANCES, 8
 
 
-def _cases(cfg: TailConfig, ks, rs, cycles: int, fluid: str) -> list[dict]:
+def _cases(cfg: TailConfig, ks, rs, cycles: int, fluid: str, wake: str = "prescribed") -> list[dict]:
     cases = []
     for k in ks:
         f = cfg.frequency_hz(k)
         common = {"frequency_hz": f, "pitch_amplitude_deg": 8.0, "cycles": cycles, "fluid": fluid,
                   "average_cycles": 2, "ramp_cycles": 1.0, "reduced_frequency_nominal": k}  # fmt: skip
+        if fluid == "uvlm" and wake != "prescribed":
+            common["wake"] = wake
         cases.append({**common, "piezo": False, "load_resistance_ohm": R_COMPARE})
         r_opt = cfg.optimal_resistance_ohm(f)
         for r in sorted(set(rs) | {r_opt}):
@@ -59,7 +62,7 @@ FIG4_RESISTANCE_OHM = 2e4
 
 def _wake_figure(
     cfg: TailConfig, out: Path, cycles: int, workers, progress: bool, plt, save, resume: bool = False,
-    client=None, timings: dict | None = None,
+    client=None, timings: dict | None = None, wake: str = "prescribed",
 ) -> None:  # fmt: skip
     """Fig. 4: the wake's ring circulation over the sheet (downstream distance x span), bare vs
     unimorph at k = 2.17 and 3.8, R = 20 kOhm, after ``cycles`` periods (reference fidelity);
@@ -68,6 +71,9 @@ def _wake_figure(
     cases = [{"piezo": piezo, "frequency_hz": cfg.frequency_hz(k), "pitch_amplitude_deg": 8.0,
               "load_resistance_ohm": FIG4_RESISTANCE_OHM, "cycles": cycles, "fluid": "uvlm"}
              for k in FIG4_REDUCED_FREQUENCIES for piezo in (False, True)]  # fmt: skip
+    if wake != "prescribed":
+        for c in cases:
+            c["wake"] = wake
     journal = out / "fig04.partial.jsonl"
     t0 = time.perf_counter()
     rows = run_sweep(cases, workers=workers, progress=progress, histories=("time_s",), desc="fig. 4 wakes",
@@ -108,7 +114,8 @@ def _write_csv(path: Path, header: list[str], rows: list[list]) -> None:
 
 
 def reproduce(out: str | Path, quick: bool = False, workers: int | None = None, progress: bool = True,
-              fluid: str = "uvlm", resume: bool = False, client=None) -> dict:  # fmt: skip
+              fluid: str = "uvlm", resume: bool = False, client=None,
+              wake: str = "prescribed") -> dict:  # fmt: skip
     """Run the sweep and write every figure; returns the metadata written to reproduce.json.
 
     The runs go to one engine for the whole call (:func:`piezotail_env.sweep.run_sweep`'s: this
@@ -116,7 +123,14 @@ def reproduce(out: str | Path, quick: bool = False, workers: int | None = None, 
     ``client``). Every finished run is journalled under ``out`` (``sweep.partial.jsonl``,
     ``fig04.partial.jsonl``) as it ends; with ``resume`` the runs of an interrupted call are taken
     from there. ``reproduce.json`` records the wall times (s) of the cluster's start, the runs, and
-    the figures and files written here (``timings_s``)."""
+    the figures and files written here (``timings_s``).
+
+    :param wake: the UVLM wake of every run, "prescribed" (default) or "free" (the converged free
+        wake of :func:`~piezotail_env.fluid.uvlm.wake_models.free_wake_options`)."""
+    from piezotail_env.solvers.registry import WAKE_MODELS
+
+    if wake not in WAKE_MODELS:
+        raise ValueError(f"wake must be one of {WAKE_MODELS}, got {wake!r}")
     t0 = time.perf_counter()
     n, note = resolve_workers(workers, default_workers())
     if note and client is None:
@@ -125,7 +139,7 @@ def reproduce(out: str | Path, quick: bool = False, workers: int | None = None, 
         require_distributed(f"reproduce on {n} workers")
     with engine(n, client) as c:
         timings = {"cluster_start": time.perf_counter() - t0}
-        meta = _reproduce(Path(out), quick, n, progress, fluid, resume, c, timings)
+        meta = _reproduce(Path(out), quick, n, progress, fluid, resume, c, timings, wake)
     meta["timings_s"]["total"] = meta["wall_s"] = time.perf_counter() - t0
     meta["workers"] = n if client is None else len(client.nthreads())
     (Path(out) / "reproduce.json").write_text(json.dumps(meta, indent=2))
@@ -133,7 +147,7 @@ def reproduce(out: str | Path, quick: bool = False, workers: int | None = None, 
 
 
 def _reproduce(out: Path, quick: bool, workers: int, progress: bool, fluid: str, resume: bool, client,  # noqa: C901 - one block per figure, in the paper's order, read top to bottom
-               timings: dict) -> dict:  # fmt: skip
+               timings: dict, wake: str = "prescribed") -> dict:  # fmt: skip
     """:func:`reproduce` on an engine that is running (``client`` None: this process)."""
     import matplotlib
 
@@ -143,7 +157,7 @@ def _reproduce(out: Path, quick: bool, workers: int, progress: bool, fluid: str,
     out.mkdir(parents=True, exist_ok=True)
     cfg = TailConfig()
     ks, rs, cycles = _grid(quick)
-    cases = _cases(cfg, ks, rs, cycles, fluid)
+    cases = _cases(cfg, ks, rs, cycles, fluid, wake)
     hist_keys = ("time_s", "tip_slope_rad", "thrust_coefficient", "lateral_force_coefficient",
                  "power_coefficient", "voltage_v")  # fmt: skip
     for c in cases:  # simulate() does not take these bookkeeping keys
@@ -341,7 +355,7 @@ def _reproduce(out: Path, quick: bool, workers: int, progress: bool, fluid: str,
 
     # ---- fig. 4: wake circulation of the bare and the unimorph tail at k = 2.17 and 3.8 (R = 2e4)
     if fluid != "none":
-        _wake_figure(cfg, out, 4 if quick else 8, workers, progress, plt, save, resume, client, timings)
+        _wake_figure(cfg, out, 4 if quick else 8, workers, progress, plt, save, resume, client, timings, wake)
 
     # ---- Table 2: harvested power at 2 Hz and 6.7 Hz
     t2 = []
@@ -361,5 +375,5 @@ def _reproduce(out: Path, quick: bool, workers: int, progress: bool, fluid: str,
 
     timings["figures_and_files"] = time.perf_counter() - t_files - timings.get("fig04_runs", 0.0)
     return {"config": cfg.to_dict(), "reduced_frequencies": list(ks), "resistances_ohm": list(rs),
-            "cycles": cycles, "fluid": fluid, "runs": len(rows), "failed": len(rows) - len(ok),
+            "cycles": cycles, "fluid": fluid, "wake": wake, "runs": len(rows), "failed": len(rows) - len(ok),
             "figures": figs, "quick": quick, "timings_s": timings}  # fmt: skip

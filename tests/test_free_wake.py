@@ -16,6 +16,7 @@ from piezotail_env.fluid.uvlm.wake_models import (
     LAMB_OSEEN_ALPHA,
     WATER_KINEMATIC_VISCOSITY_M2_S,
     FreeWake,
+    PrescribedWake,
     trailing_edge_boundary_layer_m,
 )
 from piezotail_env.kinematics import HarmonicPitch
@@ -288,11 +289,10 @@ def test_a_frozen_far_wake_moves_with_the_free_stream_and_leaves_the_free_lines_
 
 def test_free_rows_covering_the_whole_wake_is_the_all_free_wake_bit_for_bit():
     s, plain = _free_wake_run(30, core_radius=1e-2)
-    _, covered = _free_wake_run(
-        30, core_radius=1e-2, wake=FreeWake(span_symmetry=True, free_rows=s.uvlm.wake.capacity)
-    )
+    own = {"span_symmetry": True, "single_precision": True, "stride": s.uvlm.wake_convection.stride}
+    _, covered = _free_wake_run(30, core_radius=1e-2, wake=FreeWake(free_rows=s.uvlm.wake.capacity, **own))
     np.testing.assert_array_equal(plain.thrust, covered.thrust)
-    _, frozen = _free_wake_run(30, core_radius=1e-2, wake=FreeWake(span_symmetry=True, free_rows=10))
+    _, frozen = _free_wake_run(30, core_radius=1e-2, wake=FreeWake(free_rows=10, **own))
     assert not np.array_equal(plain.thrust, frozen.thrust)
     for bad in (0, -3, 2.5, True, "10"):
         with pytest.raises(ValueError, match="free_rows must be an integer >= 1"):
@@ -330,8 +330,9 @@ def test_the_boundary_layer_core_is_blasius_delta_99_at_the_trailing_edge():
 
 def test_the_coupled_free_wake_defaults_to_the_converged_settings():
     """CoupledSolver(wake="free") takes the body core 1e-2 c, the trailing-edge boundary layer's
-    delta_99 as convection core, span symmetry and a frozen far wake beyond 1 chord; uvlm_options
-    override them; a Reynolds number too low for a thin boundary layer is refused."""
+    delta_99 as convection core, span symmetry, a frozen far wake beyond 1 chord, the velocity on
+    free lines at most 0.4 cores apart and the far wake in float32; uvlm_options override them; a
+    Reynolds number too low for a thin boundary layer is refused."""
     cfg = pt.TailConfig()
     dt = pt.default_time_step(cfg, 7.0)
     s = CoupledSolver(cfg, 2e4, dt, fluid="uvlm", wake="free")
@@ -341,12 +342,89 @@ def test_the_coupled_free_wake_defaults_to_the_converged_settings():
     assert s.uvlm.core_radius == 1e-2
     assert s.uvlm.convection_core_radius == pytest.approx(d99 / cfg.chord_m, rel=1e-12)
     conv = s.uvlm.wake_convection
-    assert isinstance(conv, FreeWake) and conv.span_symmetry
+    assert isinstance(conv, FreeWake) and conv.span_symmetry and conv.single_precision
     assert conv.free_rows == math.ceil(cfg.chord_m / (cfg.freestream_speed_m_s * dt) - 1e-9)
     assert conv.free_rows < s.uvlm.wake_capacity  # 1 of the 3 chords
+    assert s.uvlm.far_wake_single_precision
+    spacing = conv.stride * cfg.freestream_speed_m_s * dt  # of the evaluated lines: <= 0.4 cores
+    assert conv.stride == 2 and spacing <= 0.4 * d99 < spacing + cfg.freestream_speed_m_s * dt
     own = CoupledSolver(cfg, 2e4, dt, fluid="uvlm", wake="free",
                         uvlm_options={"convection_core_radius": 0.1, "wake": FreeWake()})  # fmt: skip
     assert own.uvlm.convection_core_radius == 0.1 and own.uvlm.wake_convection.free_rows is None
     slow = cfg.replace(freestream_speed_m_s=1e-3)  # Re_c = 90
     with pytest.raises(ValueError, match="a free wake needs a chord Reynolds number"):
         CoupledSolver(slow, 2e4, dt, fluid="uvlm", wake="free")
+
+
+class _StrideProbe(PrescribedWake):
+    """The prescribed wake (a smooth sheet), which at the step with ``at`` stored rows evaluates the
+    free wake's velocity on it, at the trailing-edge boundary layer's core, with each stride."""
+
+    def __init__(self, at, strides, core2):
+        self.at, self.strides, self.core2, self.seen = at, strides, core2, None
+
+    def convect(self, wake, te_line, bound_segments, speed, dt, core2):
+        if wake.count == self.at:
+            self.seen = {s: FreeWake(span_symmetry=True, stride=s).velocity(
+                wake, te_line, bound_segments, speed, self.core2) for s in (1, *self.strides)}  # fmt: skip
+        return super().convect(wake, te_line, bound_segments, speed, dt, core2)
+
+
+def test_a_stride_is_exact_on_its_lines_and_interpolates_to_second_order_between_them():
+    """The sheet shed by the coupled unimorph tail, k = 6, 8 deg, at 150 rows (prescribed, so
+    smooth): with a stride s the free wake's velocity at the shed line, every s-th line and the
+    last one equals every line's; between them it is the linear interpolation, whose error falls
+    4x from s = 4 to s = 2 (second order in the line spacing) and is 2 % of the largest induced
+    velocity at s = 2, the converged free wake's stride at k = 6 (0.38 cores)."""
+    cfg = pt.TailConfig()
+    f = cfg.frequency_hz(6.0)
+    dt = pt.default_time_step(cfg, f)
+    th, thd, thdd = HarmonicPitch(math.radians(8.0), f, ramp_time_s=1.0 / f).evaluate(dt * np.arange(152))
+    d99 = trailing_edge_boundary_layer_m(
+        cfg.chord_m, cfg.freestream_speed_m_s, WATER_KINEMATIC_VISCOSITY_M2_S
+    )
+    s = CoupledSolver(cfg, 2e4, dt, fluid="uvlm")
+    probe = _StrideProbe(150, (2, 4), d99**2)
+    s.uvlm.wake_convection = probe
+    s.reset(thdd[0])
+    s.advance(th[1:], thd[1:], thdd[1:])
+    npl = cfg.n_spanwise + 1
+    exact = probe.seen[1].reshape(-1, npl, 3)
+    induced = np.abs(exact - [cfg.freestream_speed_m_s, 0.0, 0.0]).max()
+    errors = {}
+    for stride in (2, 4):
+        lines = FreeWake(stride=stride).evaluated_lines(150)
+        assert lines[0] == 0 and lines[-1] == 150 and np.all(np.diff(lines) <= stride)
+        v = probe.seen[stride].reshape(-1, npl, 3)
+        np.testing.assert_allclose(v[lines], exact[lines], rtol=0, atol=1e-13 * induced)
+        between = np.setdiff1d(np.arange(151), lines)
+        errors[stride] = np.abs(v[between] - exact[between]).max() / induced
+    assert errors[2] < 0.025
+    assert 3.0 < errors[4] / errors[2] < 5.0
+    for bad in (0, -1, 1.5, True, "2"):
+        with pytest.raises(ValueError, match="stride must be an integer >= 1"):
+            FreeWake(stride=bad)
+
+
+def test_the_body_sees_the_far_wake_in_float32_to_round_off():
+    """UVLMSolver(far_wake_single_precision=True): over 40 steps of a pitching, bending tail with a
+    prescribed wake the loads agree with float64's to 1e-5 of their scale, and differ."""
+    cfg = pt.TailConfig()
+    dt = pt.default_time_step(cfg, 6.0)
+    runs = []
+    for single in (False, True):
+        s = UVLMSolver(cfg, dt, far_wake_single_precision=single)
+        out = []
+        for n in range(1, 41):
+            t = n * dt
+            shape = np.linspace(0.0, 1.0, s.n_dof)
+            q, q_dot = 2e-3 * math.sin(40.0 * t) * shape, 0.08 * math.cos(40.0 * t) * shape
+            r = s.step(0.14 * math.sin(40.0 * t), 5.6 * math.cos(40.0 * t), q, q_dot)
+            out.append(np.concatenate([r.force_n, r.generalized_force, r.bound_circulation.ravel()]))
+        runs.append(np.array(out))
+    scale = np.abs(runs[0]).max(axis=0) + 1e-9 * np.abs(runs[0]).max()  # the side force is 0
+    err = np.abs(runs[1] - runs[0]).max(axis=0)
+    assert np.all(err <= 1e-5 * scale) and err.max() > 0.0
+    for bad in (1, "yes", None):
+        with pytest.raises(ValueError, match="far_wake_single_precision must be True or False"):
+            UVLMSolver(cfg, dt, far_wake_single_precision=bad)

@@ -61,6 +61,22 @@ def test_reproduce_quick_writes_every_figure_and_checks_the_claims(tmp_path):
     assert (tmp_path / "table2_harvested_power.csv").exists()
 
 
+def test_reproduce_with_the_free_wake_runs_every_uvlm_case_on_it_and_refuses_unknown_wakes(tmp_path):
+    """reproduce(wake="free") puts wake="free" on every UVLM case of the sweep, none on the in-vacuo
+    ones, and names the parameter for an unknown wake before any run."""
+    from piezotail_env.config import TailConfig
+    from piezotail_env.reproduce import _cases, reproduce
+
+    cfg = TailConfig()
+    free = _cases(cfg, (4.0,), (1e4,), 4, "uvlm", "free")
+    assert free and all(c["wake"] == "free" for c in free)
+    assert all("wake" not in c for c in _cases(cfg, (4.0,), (1e4,), 4, "uvlm"))
+    assert all("wake" not in c for c in _cases(cfg, (4.0,), (1e4,), 4, "none", "free"))
+    with pytest.raises(ValueError, match=r"wake must be one of \('prescribed', 'free'\)"):
+        reproduce(tmp_path, quick=True, workers=1, progress=False, wake="vortex")
+    assert not list(tmp_path.iterdir())
+
+
 @pytest.mark.parametrize(
     "case", [{"frequency_hz": 3.0, "fidelty": "fast"}, {"frequency": 3.0}, {"frequency_hz": 3.0, "bogus": 1}]
 )

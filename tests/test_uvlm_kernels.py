@@ -121,6 +121,29 @@ def test_single_precision_velocity_of_a_far_wake_vs_naive():
     assert np.all(on_line == 0.0)
 
 
+def test_a_segment_of_zero_length_adds_nothing_in_either_precision():
+    """Two wake vertices 1.7e-9 m apart, which coincide in float32, make a segment of zero length
+    0.2 mm from a point (a vertex and a segment of the tail's free wake at 6.7 Hz). Among 64
+    segments (the vectorised loop) it adds nothing in float64 and float32 beyond round-off: no
+    0 / 0, whose NaN stopped that free-wake run."""
+    rng = np.random.default_rng(3)
+    seg = np.zeros((7, 64))
+    seg[:3] = rng.uniform(-0.05, 0.05, (3, 64))
+    seg[3:6] = seg[:3] + rng.uniform(-0.01, 0.01, (3, 64))
+    seg[6] = rng.uniform(-0.03, 0.03, 64)
+    point = np.array([[0.21035782600079225, 0.0, -0.0723185514454737]])  # a vertex of the free wake
+    a = [0.21032738932778963, 0.0, -0.07252200570871882]  # 0.2 mm from it, on y = 0
+    b = [0.2103273806817337, 0.0, -0.07252200428646706]  # 1.7e-9 m from a
+    seg[:, 40] = [*a, *b, 6.938893903907228e-18]
+    core2 = (0.0285 * 0.09) ** 2
+    for kernel, s in ((K.induced_velocity, seg), (K.induced_velocity_single, seg.astype(np.float32))):
+        v, v_without = np.zeros((1, 3)), np.zeros((1, 3))
+        kernel(point, np.ascontiguousarray(s), core2, v)
+        kernel(point, np.ascontiguousarray(np.delete(s, 40, axis=1)), core2, v_without)
+        assert np.all(np.isfinite(v))
+        np.testing.assert_allclose(v, v_without, rtol=1e-5 if s.dtype == np.float32 else 1e-13)
+
+
 @pytest.mark.parametrize("core", [0.0, 0.03])
 def test_ring_induction_matrix_vs_naive_rings(core):
     """Column r of the induction matrix is ring r's own velocity (four legs, textbook order)."""

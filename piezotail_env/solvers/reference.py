@@ -86,7 +86,8 @@ class CoupledSolver:
         converged free wake of docs/validation.md
         (:func:`~piezotail_env.fluid.uvlm.wake_models.free_wake_options`: body core 1e-2 c,
         convection core delta_99 of the trailing-edge boundary layer, span symmetry, frozen beyond
-        1 chord); ``uvlm_options`` override any of these.
+        1 chord, the velocity on free lines at most 0.4 cores apart, the far wake in float32);
+        ``uvlm_options`` override any of these.
     :param uvlm_options: extra keyword arguments of :class:`~piezotail_env.fluid.uvlm.UVLMSolver`
         (``wake_length_chords``, ``core_radius``, ``convection_core_radius``,
         ``far_wake_coarsening``, ...); ``"wake"`` may give the convection object itself (e.g.

@@ -49,18 +49,22 @@ __all__ = [
 
 
 _INV_4PI = 1.0 / (4.0 * math.pi)
-#: Absolute regularisation (m^2 and m^4) against division by zero at a segment's end points.
+#: Absolute regularisations against division by zero: of |r1|^2 and |r2|^2 (m^2) at a segment's
+#: end points, and of the denominator |r1| |r2| (|r1 x r2|^2 + r_c^2 |r0|^2) (m^6), added after the
+#: product so that it cannot underflow: a segment of zero length (two wake vertices that coincide
+#: in the precision of the evaluation) gives 0 / tiny = 0, not 0 / 0.
 _TINY_LEN2 = 1e-30
-_TINY_DEN = 1e-40
+_TINY_DEN = 1e-60
 #: A point closer to a segment's line than 1e-12 of its distance to the ends (h^2 <= 1e-24
 #: (r1^2 + r2^2)) gets exactly zero from it: round-off of r1 x r2 for collinear points would
 #: otherwise blow up without a core. A select, so the loop still vectorises.
 _COLLINEAR = 1e-24
 
 
-#: The same guards for the single-precision twin (:func:`induced_velocity_single`): 1e-40 is
-#: below float32's normal range, and float32 round-off of r1 x r2 for a collinear point is ~1e-14
-#: of r1^2 r2^2, so the collinear select is relative 1e-12 there.
+#: The same guards for the single-precision twin (:func:`induced_velocity_single`): 1e-36 is
+#: within float32's normal range (1.2e-38), and float32 round-off of r1 x r2 for a collinear point
+#: is ~1e-14 of r1^2 r2^2, so the collinear select is relative 1e-12 there. (The select alone does
+#: not guard a 0 / 0: under fastmath the compiler may assume no NaN arises and drop it.)
 _TINY_DEN_SINGLE = 1e-36
 _COLLINEAR_SINGLE = 1e-12
 
@@ -99,7 +103,7 @@ def _make_biot_savart(ftype, tiny_len2: float, tiny_den: float, collinear: float
         l2 = math.sqrt(r2sq + tiny_len2)
         num = (r0x * r1x + r0y * r1y + r0z * r1z) * l2 - (r0x * r2x + r0y * r2y + r0z * r2z) * l1
         c2 = cx * cx + cy * cy + cz * cz
-        f = num / (l1 * l2 * (c2 + core2 * r0sq + tiny_den))
+        f = num / (l1 * l2 * (c2 + core2 * r0sq) + tiny_den)
         if c2 <= collinear * r0sq * (r1sq + r2sq):
             f = ftype(0.0)
         return cx, cy, cz, f

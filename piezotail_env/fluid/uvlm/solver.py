@@ -22,6 +22,7 @@ import numpy as np
 from piezotail_env.config import TailConfig
 from piezotail_env.fluid.uvlm.kernels import (
     induced_velocity,
+    induced_velocity_single,
     influence_matrix,
     lattice_segment_count,
     lattice_segments,
@@ -66,6 +67,17 @@ MAX_WAKE_ROWS = 50_000
 DEFAULT_SHED_OFFSET = 0.5
 #: Spanwise inset of the lattice from the tips, in panel spans (Hough's quarter-panel rule).
 DEFAULT_TIP_INSET = 0.25
+
+
+def _check_far_wake(coarsening: float, single: object, wake_model: str) -> tuple[float, bool]:
+    """The far wake's options on the body, checked: (far_wake_coarsening, far_wake_single_precision)."""
+    if not (0.0 <= coarsening <= 1.0):
+        raise ValueError(f"far_wake_coarsening must be in [0, 1], got {coarsening!r}")
+    if coarsening > 0.0 and wake_model != "prescribed":
+        raise ValueError("far_wake_coarsening needs wake='prescribed' (a free wake moves as a whole)")
+    if not isinstance(single, (bool, np.bool_)):
+        raise ValueError(f"far_wake_single_precision must be True or False, got {single!r}")
+    return float(coarsening), bool(single)
 
 
 def _check_convection_core(value: object, wake_model: str) -> float | None:
@@ -119,6 +131,11 @@ class UVLMSolver:
         collocation point long (:class:`~piezotail_env.fluid.uvlm.wake_models.CoarsenedWakeInfluence`;
         the stored wake is unchanged). 0 (default) = exact; prescribed wake only. Error ~
         coarsening^2 (docs/medium.md).
+    :param far_wake_single_precision: evaluate the far wake's induced velocity on the body (the
+        segments off the first wake line) in float32
+        (:func:`~piezotail_env.fluid.uvlm.kernels.induced_velocity_single`, relative error ~1e-6,
+        three times the throughput). Default False; the converged free wake takes True
+        (:func:`~piezotail_env.fluid.uvlm.wake_models.free_wake_options`).
     :param span_symmetry: evaluate the induced velocities on the body (wake and bound lattice, at
         the collocation points and the legs' midpoints) at the points with y <= 0 only and mirror
         them (:class:`~piezotail_env.fluid.uvlm.lattice.SpanMirror`): exact, because the model's vortex
@@ -143,6 +160,7 @@ class UVLMSolver:
         te_leg_force: bool = False,
         far_wake_coarsening: float = 0.0,
         span_symmetry: bool = True,
+        far_wake_single_precision: bool = False,
     ) -> None:
         self.wake_convection = make_convection(wake)
         if circulation_rate not in ("bdf2", "euler"):
@@ -161,11 +179,9 @@ class UVLMSolver:
             raise ValueError(f"tip_inset (fraction of a panel span) must be in [0, 0.5), got {tip_inset!r}")
         if not (0.0 <= shed_offset <= 20.0):
             raise ValueError(f"shed_offset (in U dt) must be in [0, 20], got {shed_offset!r}")
-        if not (0.0 <= far_wake_coarsening <= 1.0):
-            raise ValueError(f"far_wake_coarsening must be in [0, 1], got {far_wake_coarsening!r}")
-        if far_wake_coarsening > 0.0 and self.wake_convection.name != "prescribed":
-            raise ValueError("far_wake_coarsening needs wake='prescribed' (a free wake moves as a whole)")
-        self.far_wake_coarsening = float(far_wake_coarsening)
+        self.far_wake_coarsening, self.far_wake_single_precision = _check_far_wake(
+            far_wake_coarsening, far_wake_single_precision, self.wake_convection.name
+        )
         self.cfg = cfg
         self.dt = dt
         self.wake_model = self.wake_convection.name
@@ -285,6 +301,8 @@ class UVLMSolver:
             v_col = np.zeros((self.n_panels, 3))
             v_mid = np.zeros((self._n_seg_b, 3))
             if far.shape[1]:
+                if self.far_wake_single_precision:
+                    far = np.ascontiguousarray(far, dtype=np.float32)
                 self._add_induced(geom.colloc, self._mirror_col, far, v_col)
                 self._add_induced(mids, self._mirror_mid, far, v_mid)
             self._wake_vel, self._wake_key = (v_col, v_mid), far_key
@@ -299,7 +317,8 @@ class UVLMSolver:
     def _add_induced(self, points: np.ndarray, mirror, seg: np.ndarray, out: np.ndarray) -> None:
         """out += velocity of ``seg`` at the body ``points`` (half of them with span symmetry)."""
         if mirror is None:
-            induced_velocity(points, seg, self._core2, out)
+            kernel = induced_velocity_single if seg.dtype == np.float32 else induced_velocity
+            kernel(points, seg, self._core2, out)
         else:
             mirror.add_induced(points, seg, self._core2, out)
 

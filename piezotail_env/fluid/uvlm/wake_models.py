@@ -41,6 +41,7 @@ __all__ = [
     "BLASIUS_ETA_99",
     "FREE_WAKE_CORE_RADIUS_CHORDS",
     "FREE_WAKE_FREE_LENGTH_CHORDS",
+    "FREE_WAKE_STRIDE_CORES",
     "MIN_FREE_WAKE_REYNOLDS",
     "WAKE_CONVECTIONS",
     "CoarsenedWakeInfluence",
@@ -122,8 +123,13 @@ def trailing_edge_boundary_layer_m(chord_m: float, speed_m_s: float, viscosity_m
 #: points as the sheet rolls up (docs/validation.md: 1e-3 c against 1e-2 c moves loads < 1.5 %).
 FREE_WAKE_CORE_RADIUS_CHORDS = 1e-2
 #: The free near wake of the converged free wake (chords); beyond it the wake is frozen
-#: (docs/validation.md: freezing beyond 1 c moves thrust and harvest by < 0.2 % at k = 6).
+#: (docs/validation.md: freezing beyond 1 c moves thrust and harvest by < 0.2 % at k = 6, beyond
+#: 0.5 c by 1 % at k = 4).
 FREE_WAKE_FREE_LENGTH_CHORDS = 1.0
+#: The largest spacing of the free lines at which the velocity is evaluated (``FreeWake(stride=)``),
+#: in convection cores (docs/validation.md: at k = 11, 0.41 cores moves thrust and harvest by
+#: < 0.1 %, 0.82 cores by 0.5 %).
+FREE_WAKE_STRIDE_CORES = 0.4
 #: The smallest chord Reynolds number U c / nu for which the free wake's boundary-layer core is
 #: defined: below it delta_99 exceeds half the chord and the layer is not thin.
 MIN_FREE_WAKE_REYNOLDS = 100.0
@@ -135,7 +141,9 @@ def free_wake_options(
     """``UVLMSolver`` options of the converged free wake (docs/validation.md, "A convection core with
     a physical basis"): the body core :data:`FREE_WAKE_CORE_RADIUS_CHORDS`, the convection core
     delta_99 of the trailing-edge boundary layer (:func:`trailing_edge_boundary_layer_m`), span
-    symmetry and a frozen far wake beyond :data:`FREE_WAKE_FREE_LENGTH_CHORDS` chords.
+    symmetry, a frozen far wake beyond :data:`FREE_WAKE_FREE_LENGTH_CHORDS` chords, the velocity
+    evaluated on free lines at most :data:`FREE_WAKE_STRIDE_CORES` cores apart, and the far wake in
+    float32, for the convection and for the body (docs/validation.md, "Affordable settings").
 
     :param dt: the solver's time step (s), which sets the rows of the free near wake.
     """
@@ -144,11 +152,14 @@ def free_wake_options(
         raise ValueError(f"a free wake needs a chord Reynolds number U c / nu >= {MIN_FREE_WAKE_REYNOLDS:g} "
                          f"(a thin trailing-edge boundary layer), got {reynolds:.3g}")  # fmt: skip
     core = trailing_edge_boundary_layer_m(chord_m, speed_m_s, viscosity_m2_s) / chord_m
-    rows = max(1, math.ceil(FREE_WAKE_FREE_LENGTH_CHORDS * chord_m / (speed_m_s * dt) - 1e-9))
+    row = speed_m_s * dt
+    rows = max(1, math.ceil(FREE_WAKE_FREE_LENGTH_CHORDS * chord_m / row - 1e-9))
+    stride = max(1, math.floor(FREE_WAKE_STRIDE_CORES * core * chord_m / row + 1e-9))
     return {
         "core_radius": FREE_WAKE_CORE_RADIUS_CHORDS,
         "convection_core_radius": core,
-        "wake": FreeWake(span_symmetry=True, free_rows=rows),
+        "far_wake_single_precision": True,
+        "wake": FreeWake(span_symmetry=True, single_precision=True, free_rows=rows, stride=stride),
     }
 
 
@@ -184,6 +195,12 @@ class FreeWake(WakeConvection):
         with a decaying mean induced velocity instead; docs/validation.md). n >= the wake's
         capacity is the all-free wake, bit for bit.
 
+    :param stride: 1 (default): the local velocity is evaluated at every free line. An integer
+        s > 1: at the shed line, every s-th stored line and the last free line only, and linearly
+        interpolated along the line index in between (where the rows lie much closer together
+        than the vortex core, the velocity varies smoothly from row to row;
+        :func:`free_wake_options` sets s from the core, docs/validation.md).
+
     After each :meth:`convect`, :attr:`peak_speed` is the largest speed (m/s) of any wake vertex or
     shed-line vertex in that step: a blow-up diagnostic (docs/validation.md).
     """
@@ -198,7 +215,12 @@ class FreeWake(WakeConvection):
         scheme: str = "euler",
         core_growth_viscosity: float | None = None,
         free_rows: int | None = None,
+        stride: int = 1,
     ) -> None:
+        if isinstance(stride, bool) or not isinstance(stride, (int, np.integer)) or stride < 1:
+            raise ValueError(f"stride must be an integer >= 1 (free lines per velocity evaluation), "
+                             f"got {stride!r}")  # fmt: skip
+        self.stride = int(stride)
         if free_rows is not None and (
             isinstance(free_rows, bool) or not isinstance(free_rows, (int, np.integer)) or free_rows < 1
         ):
@@ -247,13 +269,19 @@ class FreeWake(WakeConvection):
         """How many of the stored lines move freely (the rest are the frozen far wake)."""
         return wake.count if self.free_rows is None else min(wake.count, self.free_rows)
 
+    def evaluated_lines(self, free: int) -> np.ndarray:
+        """The lines of 0..``free`` at which the velocity is evaluated: every :attr:`stride`-th and
+        the last, ascending (line 0 is the shed line)."""
+        return np.unique(np.append(np.arange(0, free + 1, self.stride), free))
+
     def _free_velocity(self, wake: WakeBuffer, te_line: np.ndarray, bound_segments: np.ndarray,
                        speed: float, core2: float, free: int) -> np.ndarray:  # fmt: skip
         """The local velocity (m/s) at the shed line and the ``free`` newest stored lines,
-        ((free + 1) (Ny + 1), 3), induced by the bound lattice and the whole wake."""
-        slots = wake.slots()[:free]
+        ((free + 1) (Ny + 1), 3), induced by the bound lattice and the whole wake (evaluated at the
+        :meth:`evaluated_lines`, interpolated linearly along the line index in between)."""
+        at = self.evaluated_lines(free)
         npl = wake.ny + 1
-        lines = np.concatenate([te_line[None], wake.lines[slots]], axis=0)  # (free + 1, Ny + 1, 3)
+        lines = np.concatenate([te_line[None], wake.lines[wake.slots()[at[1:] - 1]]], axis=0)
         half = (npl + 1) // 2 if self.span_symmetry else npl  # j = 0 .. Ny/2: y <= 0
         pts = np.ascontiguousarray(lines[:, :half].reshape(-1, 3))
         vel = np.zeros_like(pts)
@@ -270,10 +298,15 @@ class FreeWake(WakeConvection):
                 induced_velocity(pts, near, core2, vel)
             if far.shape[1]:
                 self._far_velocity(pts, far, core2, vel)
-        vel = vel.reshape(lines.shape[0], half, 3)
+        vel = vel.reshape(len(at), half, 3)
+        if len(at) < free + 1:  # a stride: linear in the line index between evaluated lines
+            m = np.arange(free + 1)
+            i = np.minimum(np.searchsorted(at, m, side="right") - 1, len(at) - 2)
+            w = ((m - at[i]) / (at[i + 1] - at[i]))[:, None, None]
+            vel = (1.0 - w) * vel[i] + w * vel[i + 1]
         if not self.span_symmetry:
             return vel.reshape(-1, 3)
-        full = np.empty_like(lines)
+        full = np.empty((free + 1, npl, 3))
         full[:, :half] = vel
         mirrored = vel[:, : npl - half][:, ::-1]  # j > Ny/2 from Ny - j
         full[:, half:] = mirrored
