@@ -329,7 +329,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=WAKE_MODELS,
         default="prescribed",
         help="UVLM wake of every run: 'prescribed' = convected with the free stream (default), 'free' = "
-        "the converged free wake (docs/validation.md; about 2x the prescribed run time)",
+        "the converged free wake (docs/validation.md; about 1.4x the prescribed run time)",
     )
     rp.add_argument(
         "--resume",

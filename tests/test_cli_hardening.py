@@ -111,13 +111,18 @@ def test_reproduce_out_that_cannot_be_a_directory_is_refused(tmp_path):
 def test_reproduce_reports_when_every_run_failed(tmp_path, monkeypatch, capsys):
     import piezotail_env.reproduce
 
-    def fake(out, quick=False, workers=None, resume=False, client=None):
+    wakes = []
+
+    def fake(out, quick=False, workers=None, resume=False, client=None, wake="prescribed"):
+        wakes.append(wake)
         return {"figures": {}, "wall_s": 0.0, "runs": 3, "failed": 3}
 
     monkeypatch.setattr(piezotail_env.reproduce, "reproduce", fake)
     assert main(["reproduce", "--out", str(tmp_path / "figs")]) == 1
     assert "all 3 runs failed" in capsys.readouterr().err
     assert (tmp_path / "figs").is_dir()  # created (and checked) before the run
+    assert main(["reproduce", "--out", str(tmp_path / "figs"), "--wake", "free"]) == 1
+    assert wakes == ["prescribed", "free"]  # --wake reaches reproduce()
 
 
 # ---------------------------------------------------------------------- CSV and its JSON sidecar
