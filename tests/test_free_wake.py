@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from motions import pitch_and_bend
 
 import piezotail_env as pt
 from piezotail_env.fluid.uvlm import UVLMSolver
@@ -414,14 +415,8 @@ def test_the_body_sees_the_far_wake_in_float32_to_round_off():
     runs = []
     for single in (False, True):
         s = UVLMSolver(cfg, dt, far_wake_single_precision=single)
-        out = []
-        for n in range(1, 41):
-            t = n * dt
-            shape = np.linspace(0.0, 1.0, s.n_dof)
-            q, q_dot = 2e-3 * math.sin(40.0 * t) * shape, 0.08 * math.cos(40.0 * t) * shape
-            r = s.step(0.14 * math.sin(40.0 * t), 5.6 * math.cos(40.0 * t), q, q_dot)
-            out.append(np.concatenate([r.force_n, r.generalized_force, r.bound_circulation.ravel()]))
-        runs.append(np.array(out))
+        runs.append(np.array([np.concatenate([r.force_n, r.generalized_force, r.bound_circulation.ravel()])
+                              for r in pitch_and_bend(s)]))  # fmt: skip
     scale = np.abs(runs[0]).max(axis=0) + 1e-9 * np.abs(runs[0]).max()  # the side force is 0
     err = np.abs(runs[1] - runs[0]).max(axis=0)
     assert np.all(err <= 1e-5 * scale) and err.max() > 0.0

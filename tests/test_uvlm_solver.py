@@ -7,6 +7,7 @@ import math
 import naive
 import numpy as np
 import pytest
+from motions import pitch_and_bend
 
 from piezotail_env.config import TailConfig
 from piezotail_env.fluid.uvlm import UVLMSolver
@@ -212,15 +213,9 @@ def test_span_symmetry_changes_nothing_but_round_off(ny, opts):
     runs = []
     for sym in (True, False):
         s = UVLMSolver(cfg, dt, span_symmetry=sym, **opts)
-        out = []
-        for n in range(1, 41):
-            t = n * dt
-            shape = np.linspace(0.0, 1.0, s.n_dof)
-            q, q_dot = 2e-3 * math.sin(40.0 * t) * shape, 0.08 * math.cos(40.0 * t) * shape
-            r = s.step(0.14 * math.sin(40.0 * t), 5.6 * math.cos(40.0 * t), q, q_dot)
-            out.append(np.concatenate([r.force_n, r.moment_root_n_m, r.generalized_force,
-                                       r.bound_circulation.ravel(), r.panel_forces_n.ravel()]))  # fmt: skip
-        runs.append(np.array(out))
+        runs.append(np.array([np.concatenate([r.force_n, r.moment_root_n_m, r.generalized_force,
+                                              r.bound_circulation.ravel(), r.panel_forces_n.ravel()])
+                              for r in pitch_and_bend(s)]))  # fmt: skip
     np.testing.assert_allclose(runs[0], runs[1], rtol=1e-10, atol=1e-12 * np.abs(runs[1]).max())
 
 

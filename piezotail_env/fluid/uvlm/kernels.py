@@ -34,6 +34,7 @@ __all__ = [
     "induced_velocity",
     "induced_velocity_cores",
     "induced_velocity_single",
+    "add_induced_velocity",
     "lattice_segment_count",
     "lattice_segments",
     "wake_segments",
@@ -234,6 +235,13 @@ def induced_velocity_single(points, seg, core2, out):
         out[p, 0] += _INV_4PI * u
         out[p, 1] += _INV_4PI * v
         out[p, 2] += _INV_4PI * w
+
+
+def add_induced_velocity(points, seg, core2, out) -> None:
+    """``out +=`` the velocity of ``seg`` at ``points``: :func:`induced_velocity` for a float64
+    segment list, :func:`induced_velocity_single` for a float32 one."""
+    kernel = induced_velocity_single if seg.dtype == np.float32 else induced_velocity
+    kernel(points, seg, core2, out)
 
 
 @njit(**JIT_OPTIONS)

@@ -28,7 +28,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from piezotail_env.config import TailConfig
-from piezotail_env.fluid.uvlm.kernels import induced_velocity, induced_velocity_single, lattice_geometry
+from piezotail_env.fluid.uvlm.kernels import add_induced_velocity, lattice_geometry
 from piezotail_env.structure.beam import interpolation_matrices
 
 __all__ = [
@@ -236,11 +236,10 @@ class SpanMirror:
         self.sign_v = np.where(p <= mirror, 1.0, -1.0)
 
     def add_induced(self, points: np.ndarray, seg: np.ndarray, core2: float, out: np.ndarray) -> None:
-        """``out += `` the velocity of ``seg`` at ``points`` (``kernels.induced_velocity``, or
-        ``induced_velocity_single`` for a float32 ``seg``), from the evaluated half only."""
+        """``out += `` the velocity of ``seg`` at ``points`` (``kernels.add_induced_velocity``:
+        float32 for a float32 ``seg``), from the evaluated half only."""
         half = np.zeros((self.evaluated.size, 3))
-        kernel = induced_velocity_single if seg.dtype == np.float32 else induced_velocity
-        kernel(np.ascontiguousarray(points[self.evaluated]), seg, core2, half)
+        add_induced_velocity(np.ascontiguousarray(points[self.evaluated]), seg, core2, half)
         full = half[self.source]
         out[:, 0] += full[:, 0]
         out[:, 1] += self.sign_v * full[:, 1]

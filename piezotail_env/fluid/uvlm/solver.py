@@ -21,8 +21,7 @@ import numpy as np
 
 from piezotail_env.config import TailConfig
 from piezotail_env.fluid.uvlm.kernels import (
-    induced_velocity,
-    induced_velocity_single,
+    add_induced_velocity,
     influence_matrix,
     lattice_segment_count,
     lattice_segments,
@@ -317,8 +316,7 @@ class UVLMSolver:
     def _add_induced(self, points: np.ndarray, mirror, seg: np.ndarray, out: np.ndarray) -> None:
         """out += velocity of ``seg`` at the body ``points`` (half of them with span symmetry)."""
         if mirror is None:
-            kernel = induced_velocity_single if seg.dtype == np.float32 else induced_velocity
-            kernel(points, seg, self._core2, out)
+            add_induced_velocity(points, seg, self._core2, out)
         else:
             mirror.add_induced(points, seg, self._core2, out)
 
