@@ -122,3 +122,69 @@ def test_newton_target_over_the_whole_study(piezo, f, r):
         pytest.skip("the bare beam has no circuit")
     res = pt.simulate(pt.TailConfig(piezo=piezo), f, 8.0, r, cycles=4, fluid="uvlm")
     assert res.newton_iterations[1:].mean() <= 5.0
+
+
+def _coupled_run(cfg, f, cycles, steps_per_period, **loop):
+    """(signals (steps, 3): V, thrust, tip q; mean Newton iterations; far-wake evaluations) of a
+    coupled run with the Newton loop's settings ``loop`` (CoupledSolver attributes)."""
+    dt = 1.0 / (f * steps_per_period)
+    n = cycles * steps_per_period
+    motion = HarmonicPitch(math.radians(8.0), f, ramp_time_s=1.0 / f)
+    th, thd, thdd = motion.evaluate(np.arange(n + 1) * dt)
+    s = CoupledSolver(cfg, 2e4, dt, fluid="uvlm")
+    for key, value in loop.items():
+        setattr(s, key, value)
+    s.reset(thdd[0])
+    recs = [s.step(th[i], thd[i], thdd[i]) for i in range(1, n + 1)]
+    signals = np.array([[r.state.voltage, r.thrust_n, r.state.q[-2]] for r in recs])
+    assert s.uvlm is not None
+    return signals, np.mean([r.newton_iterations for r in recs]), s.uvlm.far_wake_evaluations
+
+
+#: the Newton loop before its cheaper first iterate: constant-acceleration predictor, the far wake
+#: refreshed at every step, the fluid Jacobian rebuilt at every step
+PLAIN_LOOP = {"predictor": "constant_acceleration", "accept_predictor_wake": False, "jacobian_interval": 1}
+
+
+def test_the_cheaper_first_iterate_changes_the_path_not_the_converged_step():
+    """The linear-acceleration predictor, the predictor's far wake taken as refreshed when its
+    residual is within the refresh tolerance, and a lagged Jacobian: fewer solves and far-wake
+    evaluations, the same step to the refresh tolerance (docs/model.md, section 8)."""
+    cfg, f = pt.TailConfig(), pt.TailConfig().frequency_hz(6.0)
+    plain, it_plain, far_plain = _coupled_run(cfg, f, 2, 96, **PLAIN_LOOP)
+    new, it_new, far_new = _coupled_run(cfg, f, 2, 96)
+    scale = np.abs(plain).max(axis=0)
+    assert np.all(np.abs(new - plain).max(axis=0) <= 2e-4 * scale)
+    last = slice(96, None)  # the second cycle's means
+    assert np.all(np.abs(new[last].mean(axis=0) - plain[last].mean(axis=0)) <= 2e-5 * scale)
+    np.testing.assert_allclose((new[last, 0] ** 2).mean(), (plain[last, 0] ** 2).mean(), rtol=2e-5)
+    assert it_new < 0.85 * it_plain
+    assert far_new < 0.7 * far_plain
+
+
+@pytest.mark.parametrize("predictor", ["linear_acceleration", "constant_acceleration"])
+def test_either_predictor_converges_to_the_same_step(predictor):
+    """The predictor only starts the iteration: with the far wake refreshed at every step the
+    converged steps agree to the Newton tolerance's scale."""
+    cfg, f = pt.TailConfig(), pt.TailConfig().frequency_hz(6.0)
+    ref, _, _ = _coupled_run(cfg, f, 1, 96, **PLAIN_LOOP)
+    out, _, _ = _coupled_run(cfg, f, 1, 96, **{**PLAIN_LOOP, "predictor": predictor})
+    np.testing.assert_allclose(out, ref, rtol=0, atol=1e-6 * float(np.abs(ref).max()))
+
+
+def test_a_jacobian_never_rebuilt_on_schedule_is_rebuilt_when_the_loop_slows():
+    """jacobian_interval so large that only the slow-convergence rebuild renews the Jacobian: every
+    step still converges, to the step of the every-step Jacobian."""
+    cfg, f = pt.TailConfig(), pt.TailConfig().frequency_hz(6.0)
+    ref, _, _ = _coupled_run(cfg, f, 1, 96, jacobian_interval=1)
+    out, _, _ = _coupled_run(cfg, f, 1, 96, jacobian_interval=10**9)
+    scale = np.abs(ref).max(axis=0)
+    assert np.all(np.abs(out - ref).max(axis=0) <= 2e-4 * scale)
+
+
+def test_an_unknown_predictor_is_refused_with_its_name():
+    s = CoupledSolver(pt.TailConfig(), 2e4, 1e-3, fluid="uvlm")
+    s.predictor = "quadratic"
+    s.reset()
+    with pytest.raises(ValueError, match="predictor must be one of"):
+        s.step(0.01, 0.1, 0.0)

@@ -59,4 +59,9 @@ def medium_solver(
     cfg = config.replace(newton_tolerance=max(config.newton_tolerance, MEDIUM_NEWTON_TOLERANCE))
     solver = CoupledSolver(cfg, load_resistance_ohm, dt, fluid="uvlm", wake="prescribed", uvlm_options=opts)
     solver.jacobian_interval = MEDIUM_JACOBIAN_INTERVAL
+    # the medium fidelity's Newton loop as measured in docs/medium.md: the constant-acceleration
+    # predictor and a far-wake refresh at every step (at its looser tolerance the reference's
+    # cheaper first iterate moves its results by ~1e-3, within the tolerance, not measured there)
+    solver.predictor = "constant_acceleration"
+    solver.accept_predictor_wake = False
     return solver

@@ -49,6 +49,12 @@ __all__ = ["FLUID_MODELS", "WAKE_MODELS", "ConvergenceError", "CoupledSolver", "
 FLUID_MODELS = ("none", "uvlm")
 #: Wake convection models of the UVLM.
 WAKE_MODELS = ("prescribed", "free")
+#: the Newton loop's first-iterate predictors (CoupledSolver.predictor)
+PREDICTORS = ("linear_acceleration", "constant_acceleration")
+#: the reference rebuilds its fluid Jacobian every this many steps (docs/model.md, section 8)
+REFERENCE_JACOBIAN_INTERVAL = 4
+#: a step still iterating after this many solves rebuilds a lagged Jacobian at its iterate
+JACOBIAN_REBUILD_ITERATIONS = 8
 
 
 @dataclass
@@ -144,10 +150,18 @@ class CoupledSolver:
         self.anderson = True
         #: relative change of q below which the far-wake velocity is refreshed (once per step)
         self.refresh_tolerance = 1e-4
-        #: rebuild the fluid Jacobian every this many steps (1 = every step, the reference); the
-        #: Newton loop converges to the same tolerance with a lagged Jacobian (quasi-Newton), only
-        #: its rate changes (the medium fidelity uses 8; docs/medium.md)
-        self.jacobian_interval = 1
+        #: if the first iterate's relative change of q is already below refresh_tolerance, its
+        #: far-wake velocity (at the predictor geometry) is the refreshed one: no second evaluation
+        self.accept_predictor_wake = True
+        #: the first iterate's acceleration: "linear_acceleration" (q_tt^{n+1} = 2 q_tt^n -
+        #: q_tt^{n-1}, default) or "constant_acceleration" (q_tt^{n+1} = q_tt^n)
+        self.predictor = "linear_acceleration"
+        #: rebuild the fluid Jacobian every this many steps (1 = every step); the Newton loop
+        #: converges to the same tolerance with a lagged Jacobian (quasi-Newton), only its rate
+        #: changes, and a step that needs JACOBIAN_REBUILD_ITERATIONS iterations rebuilds it
+        #: (docs/model.md, section 8; the medium fidelity uses 8, docs/medium.md)
+        self.jacobian_interval = REFERENCE_JACOBIAN_INTERVAL
+        self._a_prev: np.ndarray | None = None  # q_tt at the step before the current state
         self._c_a: np.ndarray | None = None  # -dF/dq_t of the fluid Jacobian, lagged (jacobian_interval)
 
     @property
@@ -169,6 +183,7 @@ class CoupledSolver:
         self.state = self.integrator.initial_state(theta_ddot0)
         self.step_index = 0
         self._c_a = None
+        self._a_prev = None
         if self.uvlm is not None:
             self.uvlm.reset()
         self.energy_audit.reset()
@@ -227,15 +242,35 @@ class CoupledSolver:
             return StepRecord(s1, torque)
         return self._step_uvlm(s0, theta1, theta_dot1, theta_ddot1)
 
+    def _first_iterate(self, s0: BeamState) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(q_hat, v_hat, q, v) of the Newton loop's first iterate: q_tt^{n+1} extrapolated
+        (``linear_acceleration``: 2 q_tt^n - q_tt^{n-1}, error O(dt^2 q_tttt); or q_tt^n), on the
+        Newmark manifold v = v_hat + gamma/(beta dt)(q - q_hat) (eqs. 42-43)."""
+        if self.predictor not in PREDICTORS:
+            raise ValueError(f"predictor must be one of {PREDICTORS}, got {self.predictor!r}")
+        integ, dt = self.integrator, self.dt
+        q_hat, v_hat = integ.predict(s0)
+        a_pred = s0.a
+        if self.predictor == "linear_acceleration" and self._a_prev is not None:
+            a_pred = 2.0 * s0.a - self._a_prev
+        return q_hat, v_hat, q_hat + integ.beta * dt * dt * a_pred, v_hat + integ.gamma * dt * a_pred
+
+    def _added_damping(self, slow: bool) -> tuple[np.ndarray, bool]:
+        """(C_a = -dF/dq_t, rebuilt?): the fluid Jacobian, rebuilt at the current iterate every
+        ``jacobian_interval`` steps and in a step that converges slowly (``slow``), else lagged."""
+        assert self.jacobian is not None  # a UVLM step
+        rebuild = slow or self._c_a is None or (self.step_index - 1) % self.jacobian_interval == 0
+        if rebuild:
+            self._c_a = -self.jacobian.matrix()
+        assert self._c_a is not None
+        return self._c_a, rebuild
+
     def _step_uvlm(self, s0: BeamState, theta1: float, theta_dot1: float, theta_ddot1: float) -> StepRecord:
         cfg, dt, uv, jac = self.config, self.dt, self.uvlm, self.jacobian
         assert uv is not None and jac is not None  # step() calls this only with a UVLM
         n = self.beam.n_dof
-        # predictor: q_tt^{n+1} = q_tt^n; on the Newmark manifold v = v_hat + gamma/(beta dt)(q - q_hat)
         integ = self.integrator
-        q_hat, v_hat = integ.predict(s0)
-        q_it = q_hat + integ.beta * dt * dt * s0.a
-        v_it = v_hat + integ.gamma * dt * s0.a
+        q_hat, v_hat, q_it, v_it = self._first_iterate(s0)
         g_prev = f_prev = None
         c_a: np.ndarray | None = None
         s1 = s0
@@ -246,16 +281,18 @@ class CoupledSolver:
         # (cheap), then refreshed at the converged geometry and iterated again (usually once more):
         # a stale wake velocity acts as a small lag that destabilises long runs at coarse dt.
         refreshed = False
+        fresh_jacobian = False
         for iters in range(1, cfg.max_newton_iterations + 1):  # noqa: B007
             res = uv.solve(theta1, theta_dot1, q_it, v_it)
             if n == 0:
                 s1 = self.integrator.step(s0, theta_dot1, theta_ddot1)
                 residual = 0.0
                 break
-            if c_a is None:
-                if self._c_a is None or (self.step_index - 1) % self.jacobian_interval == 0:
-                    self._c_a = -jac.matrix()
-                c_a = self._c_a
+            if c_a is None or (iters == JACOBIAN_REBUILD_ITERATIONS and not fresh_jacobian):
+                c_a, rebuilt = self._added_damping(slow=c_a is not None)
+                if rebuilt:
+                    fresh_jacobian = True
+                    g_prev = f_prev = None
             force = res.generalized_force + c_a @ v_it
             s1 = self.integrator.step(s0, theta_dot1, theta_ddot1, force=force, added_damping=c_a)
             if not np.all(np.isfinite(s1.q)):
@@ -263,6 +300,8 @@ class CoupledSolver:
                 break
             f_k = s1.q - q_it  # fixed-point residual of the quasi-Newton map q -> G(q)
             residual = float(np.linalg.norm(f_k) / max(float(np.linalg.norm(s1.q)), 1e-300))
+            if iters == 1 and self.accept_predictor_wake and residual <= self.refresh_tolerance:
+                refreshed = True  # the predictor geometry is as close as a refresh would be
             if residual <= cfg.newton_tolerance and (refreshed or not self.refresh_wake_velocity):
                 break
             if self.refresh_wake_velocity and not refreshed and residual <= self.refresh_tolerance:
@@ -288,6 +327,7 @@ class CoupledSolver:
             raise ConvergenceError(self.step_index, s0.t + dt, s1, residual)
         assert res is not None  # converged, so the loop ran (max_newton_iterations >= 1)
         uv.advance()
+        self._a_prev = s0.a
         torque = self.integrator.root_torque(s1, theta_dot1, theta_ddot1) - float(res.moment_root_n_m[1])
         self.state = s1
         return StepRecord(

@@ -240,6 +240,9 @@ class UVLMSolver:
         self._wake_vel: tuple[np.ndarray, np.ndarray] | None = None
         self._refresh_far = False
         self._last: tuple[Geometry, np.ndarray, np.ndarray, float, np.ndarray] | None = None
+        #: evaluations of the far wake's velocity at the body since the reset (the costly part of a
+        #: step: once or twice per coupled step, docs/model.md section 8)
+        self.far_wake_evaluations = 0
 
     @property
     def wake_rows(self) -> int:
@@ -305,6 +308,7 @@ class UVLMSolver:
                 self._add_induced(geom.colloc, self._mirror_col, far, v_col)
                 self._add_induced(mids, self._mirror_mid, far, v_mid)
             self._wake_vel, self._wake_key = (v_col, v_mid), far_key
+            self.far_wake_evaluations += 1
         assert self._wake_vel is not None  # set together with _wake_key
         v_col = self._wake_vel[0].copy()
         v_mid = self._wake_vel[1].copy()
