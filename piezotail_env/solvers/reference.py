@@ -277,9 +277,10 @@ class CoupledSolver:
         residual = math.inf
         iters = 0
         res = None
-        # Newton iterations with the wake's induced velocity frozen at the first iterate's geometry
-        # (cheap), then refreshed at the converged geometry and iterated again (usually once more):
-        # a stale wake velocity acts as a small lag that destabilises long runs at coarse dt.
+        # Newton iterations with the far wake's induced velocity frozen at the first iterate's
+        # geometry (cheap), refreshed once at an iterate within refresh_tolerance and iterated again
+        # -- unless the first iterate is already within it (accept_predictor_wake): a wake velocity
+        # staler than that acts as a small lag that destabilises long runs at coarse dt.
         refreshed = False
         fresh_jacobian = False
         for iters in range(1, cfg.max_newton_iterations + 1):  # noqa: B007
