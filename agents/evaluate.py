@@ -186,6 +186,9 @@ def format_table(summaries: list[dict[str, Any]]) -> str:
     if any(float(s["mean_thrust_demand_n"]) != 0.0 for s in summaries):  # thrust_tracking
         columns[3:3] = [("mean_thrust_demand_n", "demand N", "{:.4g}"),
                         ("mean_abs_thrust_error_n", "|T-Td| N", "{:.4g}")]  # fmt: skip
+    if any(float(s.get("mean_speed_m_s", 0.0)) != 0.0 for s in summaries):  # cruise
+        columns[3:3] = [("mean_speed_m_s", "U m/s", "{:.4g}"),
+                        ("mean_abs_speed_error_m_s", "|U-U*| m/s", "{:.4g}")]  # fmt: skip
     header = [title for _, title, _ in columns]
     body = [[fmt.format(int(s[k]) if fmt == "{:d}" else float(s[k])) for k, _, fmt in columns]
             for s in summaries]  # fmt: skip

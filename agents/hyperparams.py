@@ -64,6 +64,10 @@ TASK_GAMMA: dict[str, float] = {
     # lasts 6-16 steps and the 40 mJ store drains in 7-13 steps at a 40 mW load, so the horizon
     # must span a few segments (1 / (1 - gamma) = 50 steps, most of a 64-step episode)
     "tag": 0.98,
+    # the body's speed carries a gait's consequences: its time constant is 1 s (5-13 steps at the
+    # gaits that hold the targets) and a target is held 6-16 steps, so the horizon spans about two
+    # targets (1 / (1 - gamma) = 33 steps)
+    "cruise": 0.97,
 }
 
 #: The settings SAC and TD3 share (see the module docstring).

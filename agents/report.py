@@ -21,6 +21,7 @@ __all__ = ["t_quantile_975", "summarise", "main"]
 _COLUMNS = (
     ("mean_thrust_n", "thrust (N)", 1.0),
     ("mean_abs_thrust_error_n", "abs. thrust error (N)", 1.0),
+    ("mean_abs_speed_error_m_s", "abs. speed error (m/s)", 1.0),
     ("mean_harvested_power_w", "P_harv (mW)", 1e3),
     ("mean_input_power_w", "P_in (W)", 1.0),
     ("mean_frequency_hz", "f (Hz)", 1.0),
@@ -48,6 +49,8 @@ def summarise(paths: Sequence[Path]) -> tuple[list[dict], float, float]:
                **{k: agg[k]["mean"] for k, _, _ in _COLUMNS if k in agg}}  # fmt: skip
         if not agg.get("mean_thrust_demand_n", {}).get("mean"):  # no demand: the "error" is the thrust
             row.pop("mean_abs_thrust_error_n", None)
+        if not agg.get("mean_speed_m_s", {}).get("mean"):  # no speed the task sets
+            row.pop("mean_abs_speed_error_m_s", None)
         rows.append(row)
     n = len(rows)
     mean = sum(r["return"] for r in rows) / n

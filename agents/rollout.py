@@ -29,6 +29,8 @@ STEP_KEYS = (
     "propulsive_efficiency",
     "voltage_rms_v",
     "time_s",
+    "speed_m_s",
+    "target_speed_m_s",
     "solver_failed",
 )
 
@@ -100,7 +102,8 @@ def run_episode(env, policy: Policy, seed: int, options: dict | None = None, max
 
 
 def summarize_episode(ep: Episode) -> dict[str, float]:
-    """Per-episode figures: return, length, means of thrust (N), demand and |error| (N), harvested and
+    """Per-episode figures: return, length, means of thrust (N), demand and |error| (N), the body's
+    speed and its |error| against the target (m/s; 0 where the task sets no speed), harvested and
     input power (W), the episode's propulsive efficiency (sum of T U over sum of input power), the mean
     commands (amplitude in deg, frequency in Hz, geometric mean of R in Ohm) and solver failures.
 
@@ -116,6 +119,8 @@ def summarize_episode(ep: Episode) -> dict[str, float]:
     p_prop = sum(float(s["propulsive_power_w"]) for s in ok)
     log_r = [math.log10(float(s["load_resistance_ohm"])) for s in ok if float(s["load_resistance_ohm"]) > 0]
     err = [abs(float(s["thrust_n"]) - float(s["thrust_demand_n"])) for s in ok]
+    # a task that sets the swimming speed (cruise): the body's speed after each step against its target
+    speed_err = [abs(float(s["speed_m_s"]) - float(s["target_speed_m_s"])) for s in ok]
     return {
         "seed": ep.seed,
         "return": ep.episode_return,
@@ -123,6 +128,8 @@ def summarize_episode(ep: Episode) -> dict[str, float]:
         "mean_thrust_n": mean("thrust_n"),
         "mean_thrust_demand_n": mean("thrust_demand_n"),
         "mean_abs_thrust_error_n": float(np.mean(err)) if err else float("nan"),
+        "mean_speed_m_s": mean("speed_m_s"),
+        "mean_abs_speed_error_m_s": float(np.mean(speed_err)) if speed_err else float("nan"),
         "mean_harvested_power_w": mean("harvested_power_w"),
         "mean_input_power_w": mean("input_power_w"),
         "propulsive_efficiency": p_prop / p_in if p_in > 0 else 0.0,

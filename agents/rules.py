@@ -8,6 +8,8 @@ it uses come from the accurate fidelity's steady landscape (docs/tasks.md,
 * :class:`PriceRule` (``tradeoff``): a gait chosen by the observed harvest price.
 * :class:`TrackingRule` (``thrust_tracking``): integral control of the thrust on the observed demand.
 * :class:`TagRule` (``tag``): a gait chosen by the state of charge.
+* :class:`CruiseRule` (``cruise``): feedforward of the drag at the target speed plus proportional
+  feedback on the speed error.
 * :func:`rule_for`: the rule of a task by name.
 """
 
@@ -15,11 +17,12 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["RULES", "PriceRule", "TagRule", "TrackingRule", "rule_for", "tag_gait"]
+__all__ = ["RULES", "CruiseRule", "PriceRule", "TagRule", "TrackingRule", "rule_for", "tag_gait"]
 
 #: Observation indices the rules read (the env docstring's table).
 _OBS_THRUST = 5
 _OBS_TASK = 12
+_OBS_SPEED = 13
 
 
 class PriceRule:
@@ -130,8 +133,54 @@ class TagRule:
         return self.env.command_to_action(amp, f, self.env.base_config.optimal_resistance_ohm(f))
 
 
+class CruiseRule:
+    """Feedforward of the body's drag at the target speed plus proportional feedback on the speed
+    error (``cruise``).
+
+    At 13 Hz and R = R_opt(f), the amplitude whose steady thrust at U_ref equals the drag at the
+    target speed, D_ref (U_target / U_ref)^2 (interpolated in :attr:`THRUST_13HZ_N`, the accurate
+    fidelity's steady thrust at 13 Hz and 0.33 m/s, docs/tasks.md), plus ``gain_deg`` degrees per
+    unit of (U_target - U) / U_ref, within the env's range. Observations 12 (the target) and 13 (the
+    body's speed). The thrust at 13 Hz rises by ~0.075 N per degree near 8 deg, so the default 30
+    deg adds ~2.3 N per m/s of speed error to the drag's own 1.8 N per m/s at U_ref: the body's
+    speed time constant falls from 1 s to about 0.2 s. It holds every target at 13 Hz, where the
+    cheapest steady gait lies below 13 Hz for the low targets (docs/tasks.md).
+
+    :param env: the PiezoTail-v0 env (wrapped or not) whose action map and task the rule uses.
+    """
+
+    #: (theta_0 in deg, steady thrust in N) at 13 Hz, U = 0.33 m/s, R_opt: the accurate fidelity's
+    #: landscape (benchmarks/cruise_landscape.py)
+    THRUST_13HZ_N = ((2.0, 0.030), (4.0, 0.113), (6.0, 0.235), (8.0, 0.385), (10.0, 0.556), (12.0, 0.746))
+
+    def __init__(self, env, gain_deg: float = 30.0, frequency_hz: float = 13.0) -> None:
+        self.env = env.unwrapped
+        self.gain_deg = float(gain_deg)
+        self.frequency_hz = float(frequency_hz)
+
+    def reset(self, seed: int) -> None:
+        """Nothing to reset (the rule has no state of its own)."""
+
+    def feedforward_deg(self, target_m_s: float) -> float:
+        """The amplitude whose steady thrust at 13 Hz is the drag at ``target_m_s`` (deg)."""
+        env = self.env
+        u_ref = env.episode_config.freestream_speed_m_s
+        drag = env.task.body_drag_n * (target_m_s / u_ref) ** 2
+        amp, thrust = (np.array(c) for c in zip(*self.THRUST_13HZ_N, strict=True))
+        return float(np.interp(drag, thrust, amp))
+
+    def predict(self, obs: np.ndarray) -> np.ndarray:
+        """The action for the next step (float32)."""
+        lo, hi = self.env.amplitude_range_deg
+        target = 0.33 * (float(obs[_OBS_TASK]) + 1.0)
+        error = float(obs[_OBS_TASK]) - float(obs[_OBS_SPEED])  # (U_target - U) / 0.33 m/s
+        amp = min(hi, max(lo, self.feedforward_deg(target) + self.gain_deg * error))
+        r_opt = self.env.base_config.optimal_resistance_ohm(self.frequency_hz)
+        return self.env.command_to_action(amp, self.frequency_hz, r_opt)
+
+
 #: The rule of each task.
-RULES = {"tradeoff": PriceRule, "thrust_tracking": TrackingRule, "tag": TagRule}
+RULES = {"tradeoff": PriceRule, "thrust_tracking": TrackingRule, "tag": TagRule, "cruise": CruiseRule}
 
 
 def rule_for(env):

@@ -44,7 +44,7 @@ ENV_ID = "PiezoTail-v0"
 #: Where the package keeps the files.
 ZOO_DIR = Path(__file__).resolve().parent / "zoo"
 #: Training budget of each task in env steps (flapping cycles), the same for every algorithm.
-N_TIMESTEPS: dict[str, int] = {"tradeoff": 20_000, "thrust_tracking": 20_000, "tag": 20_000}
+N_TIMESTEPS: dict[str, int] = {"tradeoff": 20_000, "thrust_tracking": 20_000, "tag": 20_000, "cruise": 20_000}
 #: Residual policies on the rules with a file of their own: (algo, task) -> (residual scale, budget in
 #: env steps); the runs of docs/results.md ("Residual SAC on the rules").
 RESIDUAL: dict[tuple[str, str], tuple[float, int]] = {("sac", "thrust_tracking"): (0.3, 4_000)}

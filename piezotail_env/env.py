@@ -82,8 +82,8 @@ class PiezoTailEnv(gym.Env):
     | 9 | RMS voltage | / 10 V | V |
     | 10 | trailing-edge amplitude ratio A/A_inf | - | - |
     | 11 | trailing-edge slope amplitude | / 0.5 rad | rad |
-    | 12 | task's: price (``tradeoff``), demand (``thrust_tracking``), 2 E/E_max - 1 (``tag``) | - | -, N, J |
-    | 13 | free-stream speed | / 0.33 m/s - 1 | m/s |
+    | 12 | the task's: price, demand, 2 E/E_max - 1, U_target / 0.33 m/s - 1 (``cruise``) | - | - |
+    | 13 | free-stream speed of the next step (the body's speed in ``cruise``) | / 0.33 m/s - 1 | m/s |
 
     Electrical quantities use the step-averaged voltage (V^n + V^{n+1})/2, the one the trapezoidal
     circuit update (eq. 35) dissipates exactly; nodal values would count the decaying (-1)^n ringing
@@ -103,8 +103,14 @@ class PiezoTailEnv(gym.Env):
     the fraction of the sensor's load that the energy store could not cover in the step
     (:class:`piezotail_env.tasks.TagTask`: a ``store_capacity_j`` store charged by the harvest,
     a hidden load drawn from ``sensor_load_range_w`` in segments of ``demand_segment_steps``).
+    ``cruise``: ``-speed_weight * |U - U_target| / U_ref - effort_weight * (P_in - P_h) / P_ref``: the
+    tail propels a body of drag ``body_drag_n`` at U_ref = U_inf and speed time constant
+    ``body_time_constant_s``, the target speed drawn from ``target_speed_range`` in segments of
+    ``demand_segment_steps``, U the body's speed after the step, and the next step swims at it
+    (:class:`piezotail_env.tasks.CruiseTask`; fidelities whose flow speed can change only).
     ``info`` carries every term, and the tag's ``stored_energy_j``, ``state_of_charge``,
-    ``sensor_load_w`` and ``uncovered_energy_j``, and the tradeoff's ``harvest_price``.
+    ``sensor_load_w`` and ``uncovered_energy_j``, the tradeoff's ``harvest_price``, the cruise's
+    ``speed_m_s`` and ``target_speed_m_s``.
 
     ## Starting State
     The tail at rest in still relative flow; the initial command is drawn uniformly from the action
@@ -132,8 +138,9 @@ class PiezoTailEnv(gym.Env):
     action ranges above, ``thrust_weight`` (1.0), ``harvest_weight`` (1.0), ``effort_weight`` (0.2),
     ``tracking_weight`` (4.0), ``thrust_demand_range`` ((0.1, 0.8), thrust coefficients),
     ``demand_segment_steps`` ((6, 16)), ``store_capacity_j`` (0.04), ``sensor_load_range_w``
-    ((0.002, 0.04)), ``flat_weight`` (2.0), ``harvest_price_range`` ((0.0, 0.3)), ``flow_speed_range``
-    (None = the config's U_inf),
+    ((0.002, 0.04)), ``flat_weight`` (2.0), ``harvest_price_range`` ((0.0, 0.3)), ``target_speed_range``
+    ((0.22, 0.42), m/s), ``speed_weight`` (4.0), ``body_drag_n`` (0.3), ``body_time_constant_s`` (1.0),
+    ``flow_speed_range`` (None = the config's U_inf; a task that sets the speed takes None),
     ``harvest_reference_w`` (1e-2), ``input_power_scale`` (5.0), ``failure_penalty`` (10.0),
     ``render_mode`` (None; "rgb_array": ``render()`` returns the current frame; "rgb_array_list":
     the frames drawn during the steps since the last call, the form
@@ -200,6 +207,10 @@ class PiezoTailEnv(gym.Env):
         sensor_load_range_w: tuple[float, float] = (0.002, 0.04),
         flat_weight: float = 2.0,
         harvest_price_range: tuple[float, float] = (0.0, 0.3),
+        target_speed_range: tuple[float, float] = (0.22, 0.42),
+        speed_weight: float = 4.0,
+        body_drag_n: float = 0.3,
+        body_time_constant_s: float = 1.0,
         flow_speed_range: tuple[float, float] | None = None,
         harvest_reference_w: float = 1e-2,
         input_power_scale: float = 5.0,
@@ -228,11 +239,25 @@ class PiezoTailEnv(gym.Env):
                 tracking_weight=tracking_weight, thrust_demand_range=thrust_demand_range,
                 demand_segment_steps=demand_segment_steps, store_capacity_j=store_capacity_j,
                 sensor_load_range_w=sensor_load_range_w, flat_weight=flat_weight,
-                harvest_price_range=harvest_price_range,
+                harvest_price_range=harvest_price_range, target_speed_range=target_speed_range,
+                speed_weight=speed_weight, body_drag_n=body_drag_n, body_time_constant_s=body_time_constant_s,
             )  # fmt: skip
+        #: the swimming speeds the task sets along an episode (m/s); None: the episode's throughout
+        self._speed_bounds = self.task.flow_speed_bounds()
+        if self._speed_bounds is not None:
+            speed_fidelities = tuple(n for n in FIDELITIES if fidelity_info(n).variable_flow_speed)
+            if not fidelity_info(fidelity).variable_flow_speed:
+                raise ValueError(f"task {self.task.name!r} changes the swimming speed along an episode: "
+                                 f"fidelity must be one of {speed_fidelities}, got {fidelity!r}")  # fmt: skip
+            if flow_speed_range is not None:
+                raise ValueError(f"task {self.task.name!r} sets the swimming speed itself: flow_speed_range "
+                                 f"must be None, got {flow_speed_range!r}")  # fmt: skip
         self.fidelity = fidelity
         self.base_config = config
-        #: the episode's configuration (the flow speed may be drawn at reset); the base one until then
+        #: the episode's configuration (the flow speed may be drawn at reset; the reward's and the
+        #: observations' scales); the base one until then
+        self.episode_config = config
+        #: the configuration of the current step: the episode's, at the speed the task sets
         self.config = config
         self.cycles_per_step = float(cycles_per_step)
         self.transition_cycles = float(transition_cycles)
@@ -299,12 +324,12 @@ class PiezoTailEnv(gym.Env):
     # ------------------------------------------------------------------ references
     @property
     def thrust_reference_n(self) -> float:
-        c = self.config
+        c = self.episode_config
         return 0.5 * c.fluid_density * c.freestream_speed_m_s**2 * c.span_m * c.chord_m
 
     @property
     def power_reference_w(self) -> float:
-        return self.thrust_reference_n * self.config.freestream_speed_m_s
+        return self.thrust_reference_n * self.episode_config.freestream_speed_m_s
 
     # ------------------------------------------------------------------ episode
     @property
@@ -347,10 +372,17 @@ class PiezoTailEnv(gym.Env):
 
     def _make_solver(self, config: TailConfig) -> Solver:
         f_max = self.frequency_range_hz[1]
-        dt = 1.0 / (f_max * (self.cycle_steps(config, f_max) if self._variable_dt else self.steps_per_cycle))
+        options: dict = {}
+        slowest = config
+        if self._speed_bounds is not None:  # the wake buffer and the step for the slowest speed
+            u_min = min(self._speed_bounds[0], config.freestream_speed_m_s)
+            options["min_flow_speed"] = u_min
+            slowest = config.replace(freestream_speed_m_s=u_min)
+        dt = 1.0 / (f_max * (self.cycle_steps(slowest, f_max) if self._variable_dt else self.steps_per_cycle))
         key = (config, dt)
         if self._solver is None or self._solver_key != key:
-            options = {"min_time_step": dt} if self._variable_dt else {}
+            if self._variable_dt:
+                options["min_time_step"] = dt
             self._solver = make_solver(self.fidelity, config, dt, 1e4, fluid="uvlm", **options)
             self._solver_key = key
         return self._solver
@@ -367,7 +399,7 @@ class PiezoTailEnv(gym.Env):
         cfg = self.base_config
         if self.flow_speed_range is not None:
             cfg = cfg.replace(freestream_speed_m_s=float(rng.uniform(*self.flow_speed_range)))
-        self.config = cfg
+        self.episode_config = self.config = cfg
         solver = self._make_solver(cfg)
         if "initial_action" in options:
             a0 = self.validate_action(options["initial_action"])
@@ -383,6 +415,7 @@ class PiezoTailEnv(gym.Env):
         self._ctrl.command(0.0, math.radians(amp), f, transition_s=max(self.spin_up_cycles, 0.5) * 0.5 / f)
         self._steps = 0
         self.task.reset(rng)
+        self._apply_flow_speed()
         self._failed = False
         self._frames = []
         self._last_stats = None
@@ -425,6 +458,7 @@ class PiezoTailEnv(gym.Env):
         self._command = (amp, f, r)
         self._solver.set_load_resistance(r)
         self._ctrl.command(self._t, math.radians(amp), f, transition_s=self.transition_cycles / f)
+        self._apply_flow_speed()
         demand_c = self.thrust_demand_coefficient()
         stats = self._advance(self.cycles_per_step)
         self._steps += 1
@@ -444,6 +478,22 @@ class PiezoTailEnv(gym.Env):
         return obs, float(reward), False, False, info
 
     # ------------------------------------------------------------------ physics loop
+    def _apply_flow_speed(self) -> None:
+        """The solver swims the next step at the task's speed (a task that sets none: unchanged)."""
+        u = self.task.flow_speed_m_s()
+        solver = self._solver
+        if u is None or solver is None:
+            return
+        if u != solver.config.freestream_speed_m_s:  # the solver may still swim the last episode's speed
+            solver.set_flow_speed(u)  # type: ignore[attr-defined]  # checked: variable_flow_speed
+        if u != self.config.freestream_speed_m_s:
+            self.config = self.episode_config.replace(freestream_speed_m_s=float(u))
+
+    def _next_flow_speed(self) -> float:
+        """The swimming speed of the next step (m/s): the task's, else the episode's."""
+        u = self.task.flow_speed_m_s()
+        return self.config.freestream_speed_m_s if u is None else float(u)
+
     def _zero_stats(self) -> dict:
         keys = ("thrust_n", "lateral_force_amplitude_n", "input_power_w", "fluid_power_w",
                 "harvested_power_w", "voltage_rms_v", "tip_amplitude_ratio", "te_slope_amplitude_rad",
@@ -503,7 +553,7 @@ class PiezoTailEnv(gym.Env):
             st["tip_amplitude_ratio"],
             st["te_slope_amplitude_rad"] / 0.5,
             self.task.observation(),
-            self.config.freestream_speed_m_s / 0.33 - 1.0,
+            self._next_flow_speed() / 0.33 - 1.0,
         ])  # fmt: skip
         obs = np.nan_to_num(obs, nan=0.0, posinf=_OBS_CLIP, neginf=-_OBS_CLIP)
         return np.clip(obs, -_OBS_CLIP, _OBS_CLIP).astype(np.float32)

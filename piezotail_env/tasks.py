@@ -10,6 +10,7 @@ No physics here: a task sees the cycle statistics of each env step
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -19,12 +20,14 @@ from piezotail_env.validation import check_nonnegative, check_range, check_real,
 
 __all__ = [
     "TASKS",
+    "CruiseTask",
     "RewardScales",
     "SegmentedLevel",
     "TagTask",
     "Task",
     "ThrustTrackingTask",
     "TradeoffTask",
+    "body_speed_after",
     "make_task",
     "register_task",
 ]
@@ -50,7 +53,10 @@ class Task:
     :param store_capacity_j: the tag's energy store (J). :param sensor_load_range_w: (low, high)
         levels of the tag's sensor load (W). :param flat_weight: weight of the load's uncovered
         fraction. :param harvest_price_range: (low, high) levels of the harvest's price in
-        ``tradeoff`` (a factor on ``harvest_weight``).
+        ``tradeoff`` (a factor on ``harvest_weight``). :param target_speed_range: (low, high) levels
+        of ``cruise``'s target speed (m/s). :param speed_weight: weight of -|U - U_target| / U_ref.
+    :param body_drag_n: the body's drag at U_ref (N). :param body_time_constant_s: the body's speed
+        time constant at U_ref, m U_ref / (2 D_ref) (s).
     Every task accepts every keyword (they are env keywords); each uses the ones it names.
     """
 
@@ -71,7 +77,15 @@ class Task:
         sensor_load_range_w: tuple[float, float] = (0.002, 0.04),
         flat_weight: float = 2.0,
         harvest_price_range: tuple[float, float] = (0.0, 0.3),
+        target_speed_range: tuple[float, float] = (0.22, 0.42),
+        speed_weight: float = 4.0,
+        body_drag_n: float = 0.3,
+        body_time_constant_s: float = 1.0,
     ) -> None:
+        self.target_speed_range = check_range("target_speed_range", target_speed_range, 0.05, 2.0)
+        self.speed_weight = check_nonnegative("speed_weight", speed_weight)
+        self.body_drag_n = check_real("body_drag_n", body_drag_n, 1e-4, 100.0)
+        self.body_time_constant_s = check_real("body_time_constant_s", body_time_constant_s, 0.01, 1e3)
         self.harvest_price_range = check_range("harvest_price_range", harvest_price_range, 0.0, 100.0,
                                                allow_equal=True)  # fmt: skip
         self.store_capacity_j = check_real("store_capacity_j", store_capacity_j, 1e-6, 1e3)
@@ -109,6 +123,15 @@ class Task:
     def info(self) -> dict[str, float]:
         """The task's state for the env's ``info`` (SI units in the key names)."""
         return {}
+
+    def flow_speed_bounds(self) -> tuple[float, float] | None:
+        """(low, high) of the swimming speeds the task may set (m/s); None (default): the
+        episode's speed throughout, the solver's flow speed never changes."""
+        return None
+
+    def flow_speed_m_s(self) -> float | None:
+        """The swimming speed of the next step (m/s); None (default): the episode's."""
+        return None
 
     def after_step(self, rng: np.random.Generator) -> None:
         """Advance the task's schedule by one env step."""
@@ -322,6 +345,113 @@ class TagTask(Task):
         return float(sum(terms.values())), terms
 
 
+def body_speed_after(speed: float, thrust: float, duration: float, drag_factor: float, mass: float) -> float:
+    """The body's speed (m/s) after ``duration`` (s) of m dU/dt = T - k U^2 from U = ``speed``,
+    the thrust T (N) constant: the exact solution (tanh/coth towards U_eq = sqrt(T/k) for T > 0,
+    1/(1 + k U t/m) for T = 0, a tangent down to rest for T < 0). ``drag_factor`` k (N s^2/m^2),
+    ``mass`` m (kg)."""
+    k_m = drag_factor / mass
+    if thrust > 0.0:
+        ue = math.sqrt(thrust / drag_factor)
+        lam = k_m * ue * duration
+        if speed < ue:
+            return ue * math.tanh(math.atanh(speed / ue) + lam)
+        if speed > ue:
+            return ue / math.tanh(math.atanh(ue / speed) + lam)
+        return ue
+    if thrust == 0.0:
+        return speed / (1.0 + k_m * speed * duration)
+    a = math.sqrt(-thrust / drag_factor)
+    psi = math.atan(speed / a) - k_m * a * duration
+    return a * math.tan(psi) if psi > 0.0 else 0.0
+
+
+class CruiseTask(Task):
+    """Hold a target swimming speed that changes along the episode, at the least net power: the
+    tail propels a body whose speed follows the cycle-averaged momentum balance.
+
+    The body (mass m, drag D(U) = D_ref (U / U_ref)^2, U_ref the configuration's U_inf) moves by
+    m dU/dt = T - D(U) with each step's mean thrust T held over the step
+    (:func:`body_speed_after`, exact for a constant T), and the next step swims at the new speed:
+    the solver's free stream changes between steps. The target speed takes levels drawn uniformly
+    from ``target_speed_range``, each held for a random number of steps in
+    ``demand_segment_steps``; it is observation 12 (U_target / U_ref - 1), the body's speed
+    observation 13. Reward ``-speed_weight |U - U_target| / U_ref - effort_weight (P_in - P_h) /
+    P_ref`` with U the speed at the step's end: the input power less the harvest is the net power
+    the tail costs. m = 2 D_ref tau / U_ref from the time constant tau = ``body_time_constant_s``
+    (the speed's relaxation time at U_ref). The speed is kept within :attr:`SPEED_BOUNDS` (m/s),
+    where the solvers' wake is sized; an episode starts at a speed drawn from the target range.
+
+    Defaults: D_ref = 0.3 N (about the tail's steady thrust at 7 deg, 13 Hz at U_ref), tau = 1 s (a 1.8
+    kg body: a fish of about 45 cm behind a 9 cm tail), targets 0.22-0.42 m/s (drags of 0.13-0.49
+    N): every target is held by gaits inside the action range, the cheapest one moves with the
+    target (10.8 deg, 3 Hz at 0.22 m/s; 8 deg, 11-13 Hz at 0.38-0.42 m/s), and the speed carries a
+    gait's consequences over the next steps (docs/tasks.md).
+    """
+
+    name = "cruise"
+    description = "hold a changing target speed of a self-propelled body at the least net power"
+    #: the body's speed is kept within these bounds (m/s): the solvers' wake buffer is sized for the lower
+    SPEED_BOUNDS = (0.15, 0.6)
+
+    def __init__(self, **options: Any) -> None:
+        super().__init__(**options)
+        lo, hi = self.target_speed_range
+        if not (self.SPEED_BOUNDS[0] <= lo and hi <= self.SPEED_BOUNDS[1]):
+            raise ValueError(
+                f"target_speed_range must lie within {self.SPEED_BOUNDS} m/s for cruise, "
+                f"got {self.target_speed_range!r}"
+            )
+        self._target = SegmentedLevel(self.target_speed_range, self.demand_segment_steps)
+        self.speed_m_s = 0.5 * (lo + hi)
+        self._step_target = self.speed_m_s
+
+    def reset(self, rng):
+        self._target.reset(rng)
+        self.speed_m_s = float(rng.uniform(*self.target_speed_range))
+        self._step_target = self._target.value
+
+    def after_step(self, rng):
+        self._target.advance(rng)
+
+    @property
+    def target_m_s(self) -> float:
+        """The current target speed (m/s)."""
+        return self._target.value
+
+    def flow_speed_bounds(self):
+        return self.SPEED_BOUNDS
+
+    def flow_speed_m_s(self):
+        return self.speed_m_s
+
+    def body_mass_kg(self, reference_speed_m_s: float) -> float:
+        """m = 2 D_ref tau / U_ref (kg)."""
+        return 2.0 * self.body_drag_n * self.body_time_constant_s / reference_speed_m_s
+
+    def observation(self):
+        return self.target_m_s / 0.33 - 1.0
+
+    def info(self):
+        return {"speed_m_s": self.speed_m_s, "target_speed_m_s": self._step_target}
+
+    def reward(self, stats, demand_c, scales):
+        u_ref = scales.power_w / scales.thrust_n
+        k = self.body_drag_n / u_ref**2
+        self._step_target = self.target_m_s
+        u = body_speed_after(
+            self.speed_m_s, stats["thrust_n"], stats["duration_s"], k, self.body_mass_kg(u_ref)
+        )
+        self.speed_m_s = min(max(u, self.SPEED_BOUNDS[0]), self.SPEED_BOUNDS[1])
+        terms = {
+            "speed": -self.speed_weight * abs(self.speed_m_s - self._step_target) / u_ref,
+            "net_power": -self.effort_weight
+            * (stats["input_power_w"] - stats["harvested_power_w"])
+            / scales.power_w,
+        }
+        return float(sum(terms.values())), terms
+
+
 _TASKS: dict[str, type[Task]] = {}
 
 
@@ -343,6 +473,7 @@ def make_task(name: str, **options: Any) -> Task:
 register_task(TradeoffTask)
 register_task(ThrustTrackingTask)
 register_task(TagTask)
+register_task(CruiseTask)
 
 #: The registered task names, in registration order.
 TASKS: tuple[str, ...] = tuple(_TASKS)

@@ -111,10 +111,10 @@ def test_bad_env_kwargs_on_the_command_line_exit_with_a_message(tmp_path, capsys
 
 def test_hyperparams_are_data_with_the_documented_discounts():
     # docs/training.md: the observed price and demand make those tasks nearly myopic; the tag's store
-    # carries a gait's consequences over a few load segments
+    # carries a gait's consequences over a few load segments, the cruise's body speed over about two targets
     for algo, per_task in HYPERPARAMS.items():
         assert {t: hp["gamma"] for t, hp in per_task.items()} == {"tradeoff": 0.95, "thrust_tracking": 0.95,
-                                                                  "tag": 0.98}  # fmt: skip
+                                                                  "tag": 0.98, "cruise": 0.97}  # fmt: skip
         for task, hp in per_task.items():
             assert hp["policy"] == "MlpPolicy", task
             assert hyperparams_for(task, algo=algo)["normalize"]["norm_obs"]

@@ -75,6 +75,8 @@ class AccurateSolver:
         are the iteration's Jacobian); built (or loaded from ``cache_dir``) when None.
     :param min_time_step: the smallest step :meth:`set_time_step` will be given (s), default dt;
         the wake buffer is sized for it.
+    :param min_flow_speed: the lowest speed :meth:`set_flow_speed` will be given (m/s), default
+        U_inf; the wake buffer is sized for it too.
     """
 
     def __init__(
@@ -88,6 +90,7 @@ class AccurateSolver:
         operators: FastOperators | None = None,
         cache_dir: str | None = None,
         min_time_step: float | None = None,
+        min_flow_speed: float | None = None,
     ) -> None:
         if not isinstance(config, TailConfig):
             raise ValueError(f"config must be a TailConfig, got {type(config).__name__}")
@@ -143,7 +146,9 @@ class AccurateSolver:
         if not (0.0 < dt_min <= dt):
             raise ValueError(f"min_time_step must be in (0, dt = {dt:g}] s, got {min_time_step!r}")
         self.min_time_step = dt_min
-        uv = UVLMSolver(config, dt_min, **opts)  # the wake buffer holds the wake at the smallest step
+        # the wake buffer holds the wake at the smallest step and speed
+        uv = UVLMSolver(config, dt_min, min_flow_speed=min_flow_speed, **opts)
+        self.min_flow_speed = uv.min_flow_speed
         self._uv = uv
         self._wake_length_m = uv.wake_length_chords * config.chord_m
         self._core2 = uv.core_radius_squared
@@ -151,6 +156,8 @@ class AccurateSolver:
         self._tip_inset = uv.tip_inset
         if operators is None:
             operators = build_operators(config, dt, opts, cache_dir=cache_dir)
+        #: the speed of the linearised lattice (the iteration's Jacobian), m/s
+        self._jacobian_speed = config.freestream_speed_m_s
         self._jacobian_parts(operators)
         col, mid = lattice_mirrors(config.n_chordwise, config.n_spanwise)
         self._col = _mirror_tables(col)
@@ -204,9 +211,13 @@ class AccurateSolver:
             self._uv.wake_capacity, max(1, math.ceil(self._wake_length_m / (speed * dt) - 1e-9))
         )
         if self.beam.n_dof:
-            p_gen = self._p_qs + self._p_u_dt / dt
+            # the quasi-steady force and Gamma per unit q scale with U (Kutta-Joukowski, the
+            # normal wash U dw/dx; z_q to 1.2 % between 0.2 and 0.33 m/s), the rest is U-free: a
+            # changed speed keeps the iteration's rate without rebuilding the lattice
+            u_ratio = speed / self._jacobian_speed
+            p_gen = u_ratio * self._p_qs + self._p_u_dt / dt
             self._c_a = np.ascontiguousarray(-p_gen @ self._z_v)
-            self._k_a = np.ascontiguousarray(-p_gen @ self._z_q)
+            self._k_a = np.ascontiguousarray(-p_gen @ (u_ratio * self._z_q))
         else:
             self._c_a = self._k_a = np.zeros((0, 0))
         self.dt = dt
@@ -223,6 +234,21 @@ class AccurateSolver:
             self._configure(dt, self.load_resistance_ohm)
         if self.step_index == 0:  # no step since the reset: the BDF2 history starts at this step
             self._dt_prev = self.dt
+
+    def set_flow_speed(self, speed_m_s: float) -> None:
+        """Swim at U_inf = ``speed_m_s`` (m/s, in [min_flow_speed, 50]) from the next step on: the
+        wake convects at the new speed, the shed line moves to shed_offset U dt behind the trailing
+        edge, the newest rows that cover the wake length are kept, the beam state carries on."""
+        u = float(speed_m_s)
+        if not (math.isfinite(u) and self.min_flow_speed * (1.0 - 1e-12) <= u <= 50.0):
+            raise ValueError(
+                f"speed_m_s must be in [min_flow_speed = {self.min_flow_speed:g}, 50] m/s (the wake buffer "
+                f"is sized for min_flow_speed), got {speed_m_s!r}"
+            )
+        if u != self.config.freestream_speed_m_s:
+            self.config = self.config.replace(freestream_speed_m_s=u)
+            self.energy_audit.set_flow_speed(u)
+            self._configure(self.dt, self.load_resistance_ohm)
 
     @property
     def n_dof(self) -> int:

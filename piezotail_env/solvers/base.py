@@ -167,9 +167,15 @@ class EnergyAudit:
 
     def __init__(self, beam: BeamModel, config: TailConfig) -> None:
         self.beam = beam
-        c = config
-        self.power_scale_w = 0.5 * c.fluid_density * c.freestream_speed_m_s**3 * c.span_m * c.chord_m
+        self._config = config
+        self.power_scale_w = 0.0
+        self.set_flow_speed(config.freestream_speed_m_s)
         self.reset()
+
+    def set_flow_speed(self, speed_m_s: float) -> None:
+        """The floor's power scale at U_inf = ``speed_m_s`` (a solver whose flow speed changes)."""
+        c = self._config
+        self.power_scale_w = 0.5 * c.fluid_density * float(speed_m_s) ** 3 * c.span_m * c.chord_m
 
     def reset(self) -> None:
         """Forget the levels seen (a solver's reset: the next level starts a window)."""

@@ -47,17 +47,27 @@ def medium_solver(
     dt: float,
     far_wake_coarsening: float = DEFAULT_FAR_WAKE_COARSENING,
     uvlm_options: dict | None = None,
+    min_flow_speed: float | None = None,
 ) -> CoupledSolver:
     """A :class:`CoupledSolver` of the medium fidelity (prescribed wake, coarsened far wake, Newton
     to :data:`MEDIUM_NEWTON_TOLERANCE` or the config's, whichever is looser, Jacobian rebuilt every
     :data:`MEDIUM_JACOBIAN_INTERVAL` steps). ``uvlm_options`` are
-    further :class:`~piezotail_env.fluid.uvlm.UVLMSolver` keywords (``wake_length_chords``, ...)."""
+    further :class:`~piezotail_env.fluid.uvlm.UVLMSolver` keywords (``wake_length_chords``, ...);
+    ``min_flow_speed`` sizes the wake for :meth:`CoupledSolver.set_flow_speed`."""
     if not isinstance(config, TailConfig):
         raise ValueError(f"config must be a TailConfig, got {type(config).__name__}")
     opts = {"far_wake_coarsening": far_wake_coarsening}
     opts.update(uvlm_options or {})
     cfg = config.replace(newton_tolerance=max(config.newton_tolerance, MEDIUM_NEWTON_TOLERANCE))
-    solver = CoupledSolver(cfg, load_resistance_ohm, dt, fluid="uvlm", wake="prescribed", uvlm_options=opts)
+    solver = CoupledSolver(
+        cfg,
+        load_resistance_ohm,
+        dt,
+        fluid="uvlm",
+        wake="prescribed",
+        uvlm_options=opts,
+        min_flow_speed=min_flow_speed,
+    )
     solver.jacobian_interval = MEDIUM_JACOBIAN_INTERVAL
     # the medium fidelity's Newton loop as measured in docs/medium.md: the constant-acceleration
     # predictor and a far-wake refresh at every step (at its looser tolerance the reference's

@@ -108,6 +108,7 @@ class CoupledSolver:
         fluid: str = "none",
         wake: str = "prescribed",
         uvlm_options: dict | None = None,
+        min_flow_speed: float | None = None,
     ) -> None:
         if fluid not in FLUID_MODELS:
             raise ValueError(f"fluid must be one of {FLUID_MODELS}, got {fluid!r}")
@@ -140,6 +141,8 @@ class CoupledSolver:
             if getattr(convection, "name", convection) != wake:
                 raise ValueError(f"uvlm_options['wake'] must be a {wake!r} wake convection "
                                  f"(as wake={wake!r}), got {convection!r}")  # fmt: skip
+            if min_flow_speed is not None:
+                opts["min_flow_speed"] = min_flow_speed
             self.uvlm = UVLMSolver(config, self.dt, wake=convection, **opts)
             self.jacobian = FluidJacobian(self.uvlm)
         self.state: BeamState | None = None
@@ -173,6 +176,23 @@ class CoupledSolver:
         self.integrator = NewmarkIntegrator(
             self.beam, load_resistance_ohm, self.dt, rho_infinity=self.config.rho_infinity
         )
+
+    def set_flow_speed(self, speed_m_s: float) -> None:
+        """Swim at U_inf = ``speed_m_s`` from the next step on (:meth:`UVLMSolver.set_flow_speed
+        <piezotail_env.fluid.uvlm.UVLMSolver.set_flow_speed>`: prescribed wake, at least the
+        ``min_flow_speed`` the wake buffer was sized for); the beam state and the wake carry on, the
+        fluid Jacobian is rebuilt at the next step."""
+        if self.uvlm is None:
+            raise ValueError("set_flow_speed needs fluid='uvlm' (in vacuo there is no flow)")
+        self.uvlm.set_flow_speed(speed_m_s)
+        u = self.uvlm.speed
+        if u != self.config.freestream_speed_m_s:
+            from piezotail_env.fluid.uvlm.jacobian import FluidJacobian
+
+            self.config = self.config.replace(freestream_speed_m_s=u)
+            self.energy_audit.set_flow_speed(u)
+            self.jacobian = FluidJacobian(self.uvlm)
+            self._c_a = None
 
     @property
     def n_dof(self) -> int:

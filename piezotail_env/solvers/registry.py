@@ -40,6 +40,8 @@ class Fidelity:
     :ivar fluids: the ``fluid`` models it supports. :ivar wakes: the ``wake`` models it supports.
     :ivar variable_time_step: its solvers have ``set_time_step(dt)`` and take ``min_time_step=``
         (so a driver may give every flapping cycle the same number of steps).
+    :ivar variable_flow_speed: its solvers have ``set_flow_speed(U)`` and take ``min_flow_speed=``
+        (a swimming speed that changes between control intervals, prescribed wake).
     """
 
     name: str
@@ -48,6 +50,7 @@ class Fidelity:
     fluids: tuple[str, ...]
     wakes: tuple[str, ...]
     variable_time_step: bool = False
+    variable_flow_speed: bool = False
 
 
 _REGISTRY: dict[str, Fidelity] = {}
@@ -119,13 +122,13 @@ def _accurate(config, dt, r, *, fluid, wake, **options):
 register(Fidelity(
     "reference",
     "the nonlinear 3D UVLM, strongly coupled (Newton with the analytic fluid Jacobian); about one env step/s",
-    _reference, FLUID_MODELS, WAKE_MODELS,
+    _reference, FLUID_MODELS, WAKE_MODELS, variable_flow_speed=True,
 ))  # fmt: skip
 register(Fidelity(
     "medium",
     "the reference with a coarsened far wake and a looser Newton tolerance: within ~1.4 % of it, "
     "2.5-7x faster",
-    _medium, ("uvlm",), ("prescribed",),
+    _medium, ("uvlm",), ("prescribed",), variable_flow_speed=True,
 ))  # fmt: skip
 register(Fidelity(
     "fast",
@@ -139,7 +142,7 @@ register(Fidelity(
     "the reference's nonlinear UVLM (displaced wake, deflected lattice) with one lattice per step at a "
     "velocity-extrapolated predictor, the interval in one numba call: within ~1 % of medium, 5x faster "
     "(docs/accurate.md)",
-    _accurate, ("uvlm",), ("prescribed",), variable_time_step=True,
+    _accurate, ("uvlm",), ("prescribed",), variable_time_step=True, variable_flow_speed=True,
 ))  # fmt: skip
 
 #: The registered fidelities, in registration order.

@@ -34,6 +34,7 @@ from piezotail_env.fluid.uvlm.lattice import (
     lattice_mirrors,
     load_point_velocity,
     vertex_velocity,
+    with_trailing_offset,
 )
 from piezotail_env.fluid.uvlm.loads import UVLMResult, compute_loads, segment_body_velocity
 from piezotail_env.fluid.uvlm.wake import WakeBuffer
@@ -135,6 +136,8 @@ class UVLMSolver:
         (:func:`~piezotail_env.fluid.uvlm.kernels.induced_velocity_single`, relative error ~1e-6,
         three times the throughput). Default False; the converged free wake takes True
         (:func:`~piezotail_env.fluid.uvlm.wake_models.free_wake_options`).
+    :param min_flow_speed: the lowest speed :meth:`set_flow_speed` will be given (m/s), in (0, U_inf];
+        default U_inf. The wake buffer holds the wake length at it. Prescribed wake only.
     :param span_symmetry: evaluate the induced velocities on the body (wake and bound lattice, at
         the collocation points and the legs' midpoints) at the points with y <= 0 only and mirror
         them (:class:`~piezotail_env.fluid.uvlm.lattice.SpanMirror`): exact, because the model's vortex
@@ -160,6 +163,7 @@ class UVLMSolver:
         far_wake_coarsening: float = 0.0,
         span_symmetry: bool = True,
         far_wake_single_precision: bool = False,
+        min_flow_speed: float | None = None,
     ) -> None:
         self.wake_convection = make_convection(wake)
         if circulation_rate not in ("bdf2", "euler"):
@@ -205,7 +209,17 @@ class UVLMSolver:
         self.nx, self.ny = cfg.n_chordwise, cfg.n_spanwise
         self.n_panels = self.nx * self.ny
         self.n_dof = self.stations.n_dof
-        cap = max(1, math.ceil(self.wake_length_chords * cfg.chord_m / (self.speed * dt) - 1e-9))
+        u_min = self.speed if min_flow_speed is None else float(min_flow_speed)
+        if not (math.isfinite(u_min) and 0.0 < u_min <= self.speed):
+            raise ValueError(
+                f"min_flow_speed must be in (0, U_inf = {self.speed:g}] m/s, got {min_flow_speed!r}"
+            )
+        if min_flow_speed is not None and self.wake_model != "prescribed":
+            raise ValueError(
+                f"min_flow_speed (a changing flow speed) needs the prescribed wake, got {wake!r}"
+            )
+        self.min_flow_speed = u_min
+        cap = self._rows_for(u_min)
         if cap > MAX_WAKE_ROWS:
             raise ValueError(
                 f"the wake would need {cap:,} rows (wake_length_chords * chord_m / (U dt)), more than "
@@ -213,6 +227,7 @@ class UVLMSolver:
             )
         offset = float(self.stations.x_vert[self.nx] - self.stations.x_col[self.nx - 1])
         self.wake = WakeBuffer(cap, self.ny)
+        self.wake.set_row_limit(self._rows_for(self.speed))
         self.wake_influence: WakeInfluence = (
             CoarsenedWakeInfluence(self.far_wake_coarsening, self.speed * dt, offset)
             if self.far_wake_coarsening > 0.0
@@ -226,6 +241,10 @@ class UVLMSolver:
             col, mid = lattice_mirrors(self.nx, self.ny)
             self._mirror_col, self._mirror_mid = SpanMirror(col), SpanMirror(mid)
         self.reset()
+
+    def _rows_for(self, speed: float) -> int:
+        """Rows that cover the wake length at ``speed`` (m/s): ceil(L c / (U dt))."""
+        return max(1, math.ceil(self.wake_length_chords * self.cfg.chord_m / (speed * self.dt) - 1e-9))
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
@@ -243,6 +262,35 @@ class UVLMSolver:
         #: evaluations of the far wake's velocity at the body since the reset (the costly part of a
         #: step: once or twice per coupled step, docs/model.md section 8)
         self.far_wake_evaluations = 0
+
+    def set_flow_speed(self, speed: float) -> None:
+        """Swim at U_inf = ``speed`` (m/s, in [min_flow_speed, 50]) from the next step on (the
+        body frame's free stream; prescribed wake only). The stored wake keeps its rows and from
+        now on convects at the new speed; the shed line moves to shed_offset U dt behind the
+        trailing edge, and the newest rows that cover the wake length are kept."""
+        if self.wake_model != "prescribed":
+            raise ValueError(
+                f"a changing flow speed needs the prescribed wake, this solver's is {self.wake_model!r}"
+            )
+        u = float(speed)
+        if not (math.isfinite(u) and self.min_flow_speed * (1.0 - 1e-12) <= u <= 50.0):
+            raise ValueError(
+                f"speed must be in [min_flow_speed = {self.min_flow_speed:g}, 50] m/s (the wake buffer is "
+                f"sized for min_flow_speed), got {speed!r}"
+            )
+        if u == self.speed:
+            return
+        self.speed = u
+        self.cfg = self.cfg.replace(freestream_speed_m_s=u)
+        self._shed_dist = self.shed_offset * u * self.dt
+        self.stations = with_trailing_offset(self.stations, self.cfg, self._shed_dist)
+        offset = float(self.stations.x_vert[self.nx] - self.stations.x_col[self.nx - 1])
+        if self.far_wake_coarsening > 0.0:
+            self.wake_influence = CoarsenedWakeInfluence(self.far_wake_coarsening, u * self.dt, offset)
+        self.wake.set_row_limit(self._rows_for(u))
+        self._geom_key = None  # the last bound row's trailing leg moved
+        self._wake_key = None
+        self._wake_vel = None
 
     @property
     def wake_rows(self) -> int:

@@ -50,6 +50,8 @@ class WakeBuffer:
         if capacity < 1:
             raise ValueError(f"wake capacity must be >= 1 row, got {capacity}")
         self.capacity = int(capacity)
+        #: rows kept (<= capacity): the wake length in rows at the current U dt (set_row_limit)
+        self.row_limit = self.capacity
         self.ny = int(ny)
         self.lines = np.zeros((self.capacity, ny + 1, 3), dtype=np.float64)
         self.gamma = np.zeros((self.capacity, ny), dtype=np.float64)
@@ -78,8 +80,19 @@ class WakeBuffer:
         self.head = (self.head + 1) % self.capacity
         self.lines[self.head] = line
         self.gamma[self.head] = gamma_row
-        self.count = min(self.count + 1, self.capacity)
+        self.count = min(self.count + 1, self.row_limit)
         self.version += 1
+
+    def set_row_limit(self, rows: int) -> None:
+        """Keep at most ``rows`` (1..capacity) rows from now on; older rows beyond it are dropped
+        (a change of U dt changes how many rows cover the wake length)."""
+        rows = int(rows)
+        if not 1 <= rows <= self.capacity:
+            raise ValueError(f"the wake's row limit must be in [1, {self.capacity}], got {rows}")
+        self.row_limit = rows
+        if self.count > rows:
+            self.count = rows
+            self.version += 1
 
     def segments(self, te_line: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Segment lists (7, S_near) and (7, S_far) of the wake with line 0 = ``te_line``: the
