@@ -4,6 +4,7 @@ at, a target speed held in segments, and the reward on the speed error and the n
 import gymnasium as gym
 import numpy as np
 import pytest
+from schedules import held_levels
 from scipy.integrate import solve_ivp
 
 import piezotail_env  # noqa: F401  (registers PiezoTail-v0)
@@ -57,16 +58,12 @@ def test_the_reward_charges_the_speed_error_after_the_step_and_the_net_power():
 
 def test_the_target_is_held_in_segments_within_its_range_and_observed():
     task = make_task("cruise", target_speed_range=(0.25, 0.4), demand_segment_steps=(3, 5))
-    task.reset(np.random.default_rng(1))
-    rng = np.random.default_rng(2)
-    targets = []
-    for _ in range(200):
-        targets.append(task.target_m_s)
+
+    def observed():
         assert task.observation() == pytest.approx(task.target_m_s / U_REF - 1.0)
-        task.after_step(rng)
-    targets = np.array(targets)
+
+    targets, runs = held_levels(task, lambda: task.target_m_s, check=observed)
     assert targets.min() >= 0.25 and targets.max() <= 0.4
-    runs = np.diff(np.flatnonzero(np.diff(targets) != 0.0))
     assert runs.min() >= 3 and runs.max() <= 5
 
 

@@ -4,6 +4,7 @@ observation) and the order in which the environment advances a task's schedule."
 import gymnasium as gym
 import numpy as np
 import pytest
+from schedules import held_levels
 
 from piezotail_env.tasks import RewardScales, TagTask, make_task
 
@@ -37,15 +38,8 @@ def test_the_store_integrates_harvest_minus_load_within_its_capacity():
 
 def test_the_load_is_held_in_segments_and_drawn_from_its_range():
     task = make_task("tag", sensor_load_range_w=(0.005, 0.03), demand_segment_steps=(3, 5))
-    task.reset(np.random.default_rng(1))
-    rng = np.random.default_rng(2)
-    loads = []
-    for _ in range(200):
-        loads.append(task.load_w)
-        task.after_step(rng)
-    loads = np.array(loads)
+    loads, runs = held_levels(task, lambda: task.load_w)
     assert loads.min() >= 0.005 and loads.max() <= 0.03
-    runs = np.diff(np.flatnonzero(np.diff(loads) != 0.0))
     assert runs.min() >= 3 and runs.max() <= 5
 
 
