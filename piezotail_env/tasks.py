@@ -349,7 +349,9 @@ def body_speed_after(speed: float, thrust: float, duration: float, drag_factor: 
     """The body's speed (m/s) after ``duration`` (s) of m dU/dt = T - k U^2 from U = ``speed``,
     the thrust T (N) constant: the exact solution (tanh/coth towards U_eq = sqrt(T/k) for T > 0,
     1/(1 + k U t/m) for T = 0, a tangent down to rest for T < 0). ``drag_factor`` k (N s^2/m^2),
-    ``mass`` m (kg)."""
+    ``mass`` m (kg). A non-finite thrust gives NaN."""
+    if not math.isfinite(thrust):
+        return math.nan
     k_m = drag_factor / mass
     if thrust > 0.0:
         ue = math.sqrt(thrust / drag_factor)
@@ -442,7 +444,8 @@ class CruiseTask(Task):
         u = body_speed_after(
             self.speed_m_s, stats["thrust_n"], stats["duration_s"], k, self.body_mass_kg(u_ref)
         )
-        self.speed_m_s = min(max(u, self.SPEED_BOUNDS[0]), self.SPEED_BOUNDS[1])
+        if math.isfinite(u):  # a non-finite thrust (never from a solver that checks its loads) keeps U
+            self.speed_m_s = min(max(u, self.SPEED_BOUNDS[0]), self.SPEED_BOUNDS[1])
         terms = {
             "speed": -self.speed_weight * abs(self.speed_m_s - self._step_target) / u_ref,
             "net_power": -self.effort_weight

@@ -54,6 +54,9 @@ def test_the_reward_charges_the_speed_error_after_the_step_and_the_net_power():
     task.speed_m_s = 0.16
     task.reward({**stats, "thrust_n": -1.0, "duration_s": 5.0}, 0.0, SCALES)
     assert task.speed_m_s == CruiseTask.SPEED_BOUNDS[0]  # held within the bounds the wake is sized for
+    task.speed_m_s = 0.3
+    task.reward({**stats, "thrust_n": float("nan")}, 0.0, SCALES)
+    assert task.speed_m_s == 0.3  # a non-finite thrust never reaches the solver
 
 
 def test_the_target_is_held_in_segments_within_its_range_and_observed():
