@@ -20,7 +20,7 @@ import numpy as np
 from piezotail_env.config import TailConfig
 from piezotail_env.fluid.linear.operators import FastOperators, build_operators
 from piezotail_env.fluid.uvlm.lattice import Stations, build_stations, lattice_mirrors, with_trailing_offset
-from piezotail_env.fluid.uvlm.solver import UVLMSolver
+from piezotail_env.fluid.uvlm.solver import UVLMSolver, check_flow_speed
 from piezotail_env.solvers.accurate_kernel import N_OUT, STATUS_CONVERGENCE, STATUS_OK, run_interval
 from piezotail_env.solvers.base import (
     ConvergenceError,
@@ -239,12 +239,7 @@ class AccurateSolver:
         """Swim at U_inf = ``speed_m_s`` (m/s, in [min_flow_speed, 50]) from the next step on: the
         wake convects at the new speed, the shed line moves to shed_offset U dt behind the trailing
         edge, the newest rows that cover the wake length are kept, the beam state carries on."""
-        u = float(speed_m_s)
-        if not (math.isfinite(u) and self.min_flow_speed * (1.0 - 1e-12) <= u <= 50.0):
-            raise ValueError(
-                f"speed_m_s must be in [min_flow_speed = {self.min_flow_speed:g}, 50] m/s (the wake buffer "
-                f"is sized for min_flow_speed), got {speed_m_s!r}"
-            )
+        u = check_flow_speed("speed_m_s", speed_m_s, self.min_flow_speed)
         if u != self.config.freestream_speed_m_s:
             self.config = self.config.replace(freestream_speed_m_s=u)
             self.energy_audit.set_flow_speed(u)

@@ -80,6 +80,18 @@ def _check_far_wake(coarsening: float, single: object, wake_model: str) -> tuple
     return float(coarsening), bool(single)
 
 
+def check_flow_speed(name: str, speed: object, min_flow_speed: float) -> float:
+    """``speed`` (m/s) as a float in [``min_flow_speed``, 50], the range a solver's wake buffer was
+    sized for (``set_flow_speed``); ValueError naming ``name`` otherwise."""
+    u = float(speed) if isinstance(speed, (int, float, np.integer, np.floating)) else math.nan
+    if not (math.isfinite(u) and min_flow_speed * (1.0 - 1e-12) <= u <= 50.0):
+        raise ValueError(
+            f"{name} must be in [min_flow_speed = {min_flow_speed:g}, 50] m/s (the wake buffer is sized for "
+            f"min_flow_speed), got {speed!r}"
+        )
+    return u
+
+
 def _check_convection_core(value: object, wake_model: str) -> float | None:
     """``UVLMSolver(convection_core_radius=...)`` checked: None, or a fraction of the chord in
     [0, 0.5) for a free wake."""
@@ -272,12 +284,7 @@ class UVLMSolver:
             raise ValueError(
                 f"a changing flow speed needs the prescribed wake, this solver's is {self.wake_model!r}"
             )
-        u = float(speed)
-        if not (math.isfinite(u) and self.min_flow_speed * (1.0 - 1e-12) <= u <= 50.0):
-            raise ValueError(
-                f"speed must be in [min_flow_speed = {self.min_flow_speed:g}, 50] m/s (the wake buffer is "
-                f"sized for min_flow_speed), got {speed!r}"
-            )
+        u = check_flow_speed("speed", speed, self.min_flow_speed)
         if u == self.speed:
             return
         self.speed = u
