@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from piezotail_env.tasks import OBSERVED_SPEED_SCALE_M_S
+
 __all__ = ["RULES", "CruiseRule", "PriceRule", "TagRule", "TrackingRule", "rule_for", "tag_gait"]
 
 #: Observation indices the rules read (the env docstring's table).
@@ -172,8 +174,8 @@ class CruiseRule:
     def predict(self, obs: np.ndarray) -> np.ndarray:
         """The action for the next step (float32)."""
         lo, hi = self.env.amplitude_range_deg
-        target = 0.33 * (float(obs[_OBS_TASK]) + 1.0)
-        error = float(obs[_OBS_TASK]) - float(obs[_OBS_SPEED])  # (U_target - U) / 0.33 m/s
+        target = OBSERVED_SPEED_SCALE_M_S * (float(obs[_OBS_TASK]) + 1.0)
+        error = float(obs[_OBS_TASK]) - float(obs[_OBS_SPEED])  # (U_target - U) / the scale
         amp = min(hi, max(lo, self.feedforward_deg(target) + self.gain_deg * error))
         r_opt = self.env.base_config.optimal_resistance_ohm(self.frequency_hz)
         return self.env.command_to_action(amp, self.frequency_hz, r_opt)

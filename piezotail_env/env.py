@@ -16,7 +16,7 @@ from piezotail_env.kinematics import PitchController
 from piezotail_env.simulate import ENV_STEP_KNEE_REDUCED_FREQUENCY, ENV_STEPS_PER_CYCLE, steps_per_cycle
 from piezotail_env.solvers.base import Solver, SolverError, Trajectory
 from piezotail_env.solvers.registry import FIDELITIES, fidelity_info, make_solver
-from piezotail_env.tasks import TASKS, RewardScales, Task, make_task
+from piezotail_env.tasks import OBSERVED_SPEED_SCALE_M_S, TASKS, RewardScales, Task, make_task
 from piezotail_env.validation import check_count, check_nonnegative, check_range, check_real
 
 __all__ = ["FIDELITIES", "TASKS", "PiezoTailEnv"]
@@ -553,7 +553,7 @@ class PiezoTailEnv(gym.Env):
             st["tip_amplitude_ratio"],
             st["te_slope_amplitude_rad"] / 0.5,
             self.task.observation(),
-            self._next_flow_speed() / 0.33 - 1.0,
+            self._next_flow_speed() / OBSERVED_SPEED_SCALE_M_S - 1.0,
         ])  # fmt: skip
         obs = np.nan_to_num(obs, nan=0.0, posinf=_OBS_CLIP, neginf=-_OBS_CLIP)
         return np.clip(obs, -_OBS_CLIP, _OBS_CLIP).astype(np.float32)

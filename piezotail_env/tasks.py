@@ -19,6 +19,7 @@ import numpy as np
 from piezotail_env.validation import check_nonnegative, check_range, check_real, is_integer
 
 __all__ = [
+    "OBSERVED_SPEED_SCALE_M_S",
     "TASKS",
     "CruiseTask",
     "RewardScales",
@@ -31,6 +32,11 @@ __all__ = [
     "make_task",
     "register_task",
 ]
+
+
+#: The speed scale of the env's speed observations (m/s, the paper's U_inf): a speed U is observed as
+#: U / scale - 1 (observation 13, and the cruise's target as observation 12)
+OBSERVED_SPEED_SCALE_M_S = 0.33
 
 
 @dataclass(frozen=True)
@@ -432,7 +438,7 @@ class CruiseTask(Task):
         return 2.0 * self.body_drag_n * self.body_time_constant_s / reference_speed_m_s
 
     def observation(self):
-        return self.target_m_s / 0.33 - 1.0
+        return self.target_m_s / OBSERVED_SPEED_SCALE_M_S - 1.0
 
     def info(self):
         return {"speed_m_s": self.speed_m_s, "target_speed_m_s": self._step_target}
