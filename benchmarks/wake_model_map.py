@@ -14,7 +14,9 @@ ratios free / prescribed.
 
 R defaults to eq. 30's R_opt(f) of the unimorph tail (the bare tail has no circuit). Writes
 ``--out`` (CSV, one row per point and tail, units in the column names) as it goes and, with
-``--plot``, a figure of the ratios. ``--workers`` runs points in parallel processes.
+``--plot``, a figure of the ratios; ``--plot-k-sweep`` draws a ``--k`` sweep's loads and the
+unimorph's thrust gain over the bare tail against the paper's fig. 7a. ``--from-csv`` redraws the
+figures from a CSV without running. ``--workers`` runs points in parallel processes.
 """
 
 from __future__ import annotations
@@ -162,6 +164,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=1, help="parallel processes (default 1)")
     p.add_argument("--out", type=Path, default=Path("wake_model_map.csv"), help="CSV written")
     p.add_argument("--plot", type=Path, default=None, help="also draw the free/prescribed ratios (PNG)")
+    p.add_argument(
+        "--plot-k-sweep",
+        type=Path,
+        default=None,
+        metavar="PNG",
+        help="also draw thrust, harvest and the unimorph/bare thrust gain against k, both wakes "
+        "(for a --k sweep with both tails)",
+    )
+    p.add_argument(
+        "--from-csv",
+        type=Path,
+        default=None,
+        metavar="CSV",
+        help="run nothing: read the points from this CSV (one written by --out) and only draw the figures",
+    )
     p.add_argument("--no-progress-bar", action="store_true", help="no progress bar")
     return p
 
@@ -221,8 +238,75 @@ def plot(rows: list[dict], path: Path) -> None:
     fig.savefig(path, dpi=120)
 
 
+#: Fig. 7a of the paper: the largest thrust of the unimorph over the bare tail, about 7 at k about 6
+PAPER_FIG7A_GAIN = (6.0, 7.0)
+
+
+def plot_k_sweep(rows: list[dict], path: Path) -> None:
+    """Thrust (both tails), harvest and the unimorph / bare thrust against k, prescribed and free."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    by = {t: sorted((r for r in rows if r["tail"] == t), key=lambda r: r["reduced_frequency"])
+          for t in ("bare", "unimorph")}  # fmt: skip
+    if not by["bare"] or not by["unimorph"]:
+        raise SystemExit("--plot-k-sweep needs rows of both tails (--tail bare unimorph)")
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
+    for wake, style in (("prescribed", "s--"), ("free", "o-")):
+        for tail, color in (("bare", "C0"), ("unimorph", "C1")):
+            sel = by[tail]
+            k, t = [r["reduced_frequency"] for r in sel], [r[f"{wake}_thrust_n"] for r in sel]
+            axes[0].plot(k, t, style, color=color, label=f"{tail}, {wake}")
+        uni = by["unimorph"]
+        k, h = [r["reduced_frequency"] for r in uni], [r[f"{wake}_harvested_power_mw"] for r in uni]
+        axes[1].plot(k, h, style, color="C1", label=wake)
+        bare = {round(r["reduced_frequency"], 6): r[f"{wake}_thrust_n"] for r in by["bare"]}
+        both = [r for r in uni if round(r["reduced_frequency"], 6) in bare]
+        gain = [r[f"{wake}_thrust_n"] / bare[round(r["reduced_frequency"], 6)] for r in both]
+        color = "C2" if wake == "free" else "C3"
+        axes[2].plot([r["reduced_frequency"] for r in both], gain, style, color=color, label=wake)
+    axes[2].plot(*PAPER_FIG7A_GAIN, "k*", ms=12, label="paper, fig. 7a (largest gain)")
+    axes[0].set_ylabel("mean thrust (N)")
+    axes[1].set_ylabel("harvested power (mW), unimorph")
+    axes[2].set_ylabel("thrust, unimorph / bare")
+    for ax in axes:
+        ax.set_xlabel("reduced frequency k")
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+    th = sorted({r["theta0_deg"] for r in rows})
+    amplitudes = ", ".join(f"{t:g}" for t in th)
+    fig.suptitle(f"Prescribed (dashed) and free (solid) wake, theta0 = {amplitudes} deg, R = R_opt")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
+def read(path: Path) -> list[dict]:
+    """Rows of a CSV written by :func:`write`, numbers as floats ("tail" kept as text)."""
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    out = []
+    for r in rows:
+        row: dict = {}
+        for key, value in r.items():
+            try:
+                row[key] = value if key == "tail" else float(value)
+            except ValueError:
+                row[key] = value
+        out.append(row)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.from_csv is not None:
+        rows = read(args.from_csv)
+        if args.plot is not None:
+            plot(rows, args.plot)
+        if args.plot_k_sweep is not None:
+            plot_k_sweep(rows, args.plot_k_sweep)
+        return 0
     if args.workers < 1:
         raise SystemExit(f"--workers must be >= 1, got {args.workers}")
     from tqdm.auto import tqdm
@@ -246,6 +330,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{r['free_peak_wake_speed_u_inf']:.3g}")  # fmt: skip
     if args.plot is not None:
         plot(rows, args.plot)
+    if args.plot_k_sweep is not None:
+        plot_k_sweep(rows, args.plot_k_sweep)
     print(f"wrote {args.out}", file=sys.stderr)
     return 0
 
