@@ -33,8 +33,8 @@ def test_pretrained_policy_reproduces_its_documented_return(task):
     cfg = load_run_config(folder)
     assert cfg["task"] == task == doc["env"]["task"]
     env = make_env(env_id=cfg["env_id"], task=task, env_kwargs=cfg.get("env_kwargs", {}),
-                   max_episode_steps=cfg.get("max_episode_steps"),
-                   residual_scale=cfg.get("residual_scale"))  # fmt: skip
+                   max_episode_steps=cfg.get("max_episode_steps"), residual_scale=cfg.get("residual_scale"),
+                   frame_stack=cfg.get("frame_stack", 1))  # fmt: skip
     try:
         policy = ev.load_policy(folder, env)
         for rec in doc["per_episode"][:3]:
