@@ -71,7 +71,7 @@ def rule_validation_return(cfg: dict[str, Any]) -> float:
     :raises ValueError: for a run that does not record one validation seed (trained before
         ``train.py`` recorded it, or resumed with another seed), or a task without a rule.
     """
-    from agents.envs import DEFAULT_ENV_ID, make_env
+    from agents.envs import make_env, run_env_args
     from agents.rules import RULES, rule_for
 
     seeds = {session.get("validation_seed") for session in cfg.get("sessions", [])}
@@ -82,8 +82,7 @@ def rule_validation_return(cfg: dict[str, Any]) -> float:
     if cfg["task"] not in RULES:
         raise ValueError(f"--minus-rule: the task {cfg['task']!r} has no rule (the rules: {sorted(RULES)})")
     (seed,) = seeds
-    env = make_env(cfg.get("env_id", DEFAULT_ENV_ID), cfg["task"], cfg.get("env_kwargs") or {},
-                   cfg.get("max_episode_steps"))  # fmt: skip
+    env = make_env(**run_env_args(cfg, policy=False))  # the rule acts on the plain env
     try:
         rule, total = rule_for(env), 0.0
         episodes = int(cfg["eval_episodes"])

@@ -33,6 +33,7 @@ __all__ = [
     "limit_threads",
     "make_env",
     "make_vec_env",
+    "run_env_args",
 ]
 
 DEFAULT_ENV_ID = "PiezoTail-v0"
@@ -149,6 +150,21 @@ def make_env(
     except gym.error.Error as exc:  # e.g. a render mode the env does not have
         raise ValueError(f"cannot make {env_id} with {kwargs}: {_one_line(exc)}") from exc
     return _wrap(env, residual_scale, frame_stack)
+
+
+def run_env_args(cfg: dict[str, Any], policy: bool = True) -> dict[str, Any]:
+    """The :func:`make_env` arguments of the env a ``train.py`` run trained on, from its
+    ``run_config.json`` (:func:`agents.checkpoints.load_run_config`): the env id, task, env kwargs and
+    episode length, and with ``policy`` the run's residual scale and frame stack (the agent's view;
+    without it the plain env, as a baseline or a rule acts on)."""
+    return {
+        "env_id": cfg.get("env_id") or DEFAULT_ENV_ID,
+        "task": cfg.get("task", "tradeoff"),
+        "env_kwargs": dict(cfg.get("env_kwargs") or {}),
+        "max_episode_steps": cfg.get("max_episode_steps"),
+        "residual_scale": cfg.get("residual_scale") if policy else None,
+        "frame_stack": cfg.get("frame_stack", 1) if policy else 1,
+    }
 
 
 def _wrap(env: gym.Env, residual_scale: ResidualScale | None, frame_stack: int) -> gym.Env:

@@ -50,7 +50,7 @@ from agents.cli_utils import (
     one_line,
     parse_kv_pairs,
 )
-from agents.envs import DEFAULT_ENV_ID, make_env
+from agents.envs import DEFAULT_ENV_ID, make_env, run_env_args
 from agents.rollout import STEP_KEYS, Episode, run_episode, summarize_episode
 from agents.rules import rule_for
 from piezotail_env.cluster import EXTRA_HINT
@@ -700,15 +700,11 @@ def _run(args: argparse.Namespace) -> int:  # noqa: C901 - checks first, then th
         except (RuntimeError, TypeError, ValueError):
             msg = f"--device must be cpu, cuda, cuda:N, mps or auto, got {args.device!r}"
             raise ValueError(msg) from None
-    env_args = {
-        "env_id": args.env_id or cfg.get("env_id", DEFAULT_ENV_ID),
-        "task": args.task or cfg.get("task", "tradeoff"),
-        "env_kwargs": deep_merge(cfg.get("env_kwargs", {}), parse_kv_pairs(args.env_kwargs)),
-        "max_episode_steps": args.max_episode_steps or cfg.get("max_episode_steps"),
-        # a residual policy acts through its rule; a baseline gives the whole action itself
-        "residual_scale": cfg.get("residual_scale") if args.baseline is None else None,
-        "frame_stack": cfg.get("frame_stack", 1) if args.baseline is None else 1,
-    }
+    # a residual policy acts through its rule; a baseline gives the whole action itself
+    env_args = run_env_args(cfg, policy=args.baseline is None)
+    env_args.update(env_id=args.env_id or env_args["env_id"], task=args.task or env_args["task"],
+                    env_kwargs=deep_merge(env_args["env_kwargs"], parse_kv_pairs(args.env_kwargs)),
+                    max_episode_steps=args.max_episode_steps or env_args["max_episode_steps"])  # fmt: skip
     env = _make_env_checked(env_args)
     extra: dict[str, Any] = {}
     try:

@@ -283,19 +283,16 @@ def plot_k_sweep(rows: list[dict], path: Path) -> None:
 
 
 def read(path: Path) -> list[dict]:
-    """Rows of a CSV written by :func:`write`, numbers as floats ("tail" kept as text)."""
+    """Rows of a CSV written by :func:`write`: numbers as floats, the rest ("tail") as text."""
+
+    def value(text: str) -> float | str:
+        try:
+            return float(text)
+        except ValueError:
+            return text
+
     with open(path, newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    out = []
-    for r in rows:
-        row: dict = {}
-        for key, value in r.items():
-            try:
-                row[key] = value if key == "tail" else float(value)
-            except ValueError:
-                row[key] = value
-        out.append(row)
-    return out
+        return [{key: value(v) for key, v in r.items()} for r in csv.DictReader(fh)]
 
 
 def main(argv: list[str] | None = None) -> int:

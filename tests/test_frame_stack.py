@@ -11,7 +11,7 @@ from test_agents import EPISODE, TINY_HP, TINY_OFF_POLICY_HP, tiny_env, train_ar
 
 from agents import evaluate as ev
 from agents import train as tr
-from agents.envs import check_frame_stack
+from agents.envs import check_frame_stack, run_env_args
 from agents.rollout import run_episode
 from agents.rules import rule_for
 
@@ -108,6 +108,18 @@ def test_frame_stack_runs_train_resume_and_evaluate_through_their_run_config(tmp
     assert summary["env"]["frame_stack"] == 2
     assert ev.main([str(out), "--baseline", "rule", *evaluation, "--out", str(tmp_path / "r")]) == 0
     assert json.loads((tmp_path / "r" / "summary.json").read_text())["env"]["frame_stack"] == 1
+
+
+def test_a_run_config_gives_the_policy_its_view_and_a_rule_the_plain_env():
+    cfg = {"env_id": "PiezoTail-v0", "task": "tag", "env_kwargs": {"fidelity": "fast"},
+           "max_episode_steps": 8, "residual_scale": [0.3, 0.0, 0.0], "frame_stack": 2}  # fmt: skip
+    policy, plain = run_env_args(cfg), run_env_args(cfg, policy=False)
+    assert policy == {**cfg, "residual_scale": [0.3, 0.0, 0.0], "frame_stack": 2}
+    assert plain == {**cfg, "residual_scale": None, "frame_stack": 1}
+    # a run written before these keys existed: the env's defaults
+    assert run_env_args({"task": "tag"}) == {"env_id": "PiezoTail-v0", "task": "tag", "env_kwargs": {},
+                                               "max_episode_steps": None, "residual_scale": None,
+                                               "frame_stack": 1}  # fmt: skip
 
 
 def test_bad_frame_stack_on_the_command_line_exits_with_a_message(tmp_path, capsys):

@@ -13,7 +13,7 @@ import pytest
 
 from agents import evaluate as ev
 from agents.checkpoints import load_run_config
-from agents.envs import make_env
+from agents.envs import make_env, run_env_args
 from agents.rollout import run_episode
 
 PRETRAINED = Path(__file__).resolve().parents[1] / "agents" / "pretrained"
@@ -32,9 +32,7 @@ def test_pretrained_policy_reproduces_its_documented_return(task):
     doc = json.loads((folder / "evaluation.json").read_text())
     cfg = load_run_config(folder)
     assert cfg["task"] == task == doc["env"]["task"]
-    env = make_env(env_id=cfg["env_id"], task=task, env_kwargs=cfg.get("env_kwargs", {}),
-                   max_episode_steps=cfg.get("max_episode_steps"), residual_scale=cfg.get("residual_scale"),
-                   frame_stack=cfg.get("frame_stack", 1))  # fmt: skip
+    env = make_env(**run_env_args(cfg))  # the policy's view: its residual scale and frame stack
     try:
         policy = ev.load_policy(folder, env)
         for rec in doc["per_episode"][:3]:
