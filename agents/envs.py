@@ -91,7 +91,7 @@ def _import_env_package(env_id: str) -> str:
 
 def make_env(
     env_id: str = DEFAULT_ENV_ID,
-    task: str = "tradeoff",
+    task: str | None = None,
     env_kwargs: dict[str, Any] | None = None,
     max_episode_steps: int | None = None,
     render_mode: str | None = None,
@@ -102,7 +102,8 @@ def make_env(
     """One environment, built with :func:`gymnasium.make`.
 
     :param env_id: the registered id (``PiezoTail-v0``, or ``module:Id``).
-    :param task: the env's ``task`` argument.
+    :param task: the env's ``task`` argument; None: the env's default
+        (:data:`piezotail_env.tasks.DEFAULT_TASK` for PiezoTail-v0).
     :param env_kwargs: further constructor arguments of the env (``config`` may be a dict of
         ``TailConfig`` fields); ``task`` and ``render_mode`` are not allowed here.
     :param max_episode_steps: episode length in env steps (flapping cycles); None keeps the
@@ -138,7 +139,7 @@ def make_env(
         gym.spec(_import_env_package(env_id))
     except (gym.error.Error, ImportError) as exc:  # unknown id, or 'module:Id' whose module fails
         raise ValueError(f"unknown env id {env_id!r}: {_one_line(exc)}") from exc
-    kwargs: dict[str, Any] = {"task": task, **env_kwargs}
+    kwargs: dict[str, Any] = {**({} if task is None else {"task": task}), **env_kwargs}
     if render_mode is not None:
         kwargs["render_mode"] = render_mode
     if max_episode_steps is not None:
@@ -157,9 +158,11 @@ def run_env_args(cfg: dict[str, Any], policy: bool = True) -> dict[str, Any]:
     ``run_config.json`` (:func:`agents.checkpoints.load_run_config`): the env id, task, env kwargs and
     episode length, and with ``policy`` the run's residual scale and frame stack (the agent's view;
     without it the plain env, as a baseline or a rule acts on)."""
+    from piezotail_env.tasks import DEFAULT_TASK
+
     return {
         "env_id": cfg.get("env_id") or DEFAULT_ENV_ID,
-        "task": cfg.get("task", "tradeoff"),
+        "task": cfg.get("task") or DEFAULT_TASK,
         "env_kwargs": dict(cfg.get("env_kwargs") or {}),
         "max_episode_steps": cfg.get("max_episode_steps"),
         "residual_scale": cfg.get("residual_scale") if policy else None,
@@ -209,7 +212,7 @@ def make_vec_env(
     n_envs: int,
     seed: int,
     env_id: str = DEFAULT_ENV_ID,
-    task: str = "tradeoff",
+    task: str | None = None,
     env_kwargs: dict[str, Any] | None = None,
     max_episode_steps: int | None = None,
     vec_env: str = "subproc",

@@ -484,8 +484,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--task",
         choices=TASKS,
         default=None,
-        help="env task (default: the run's, else tradeoff); a policy is refused on another task than the "
-        "one it was trained on (its run_config.json says which) unless --allow-task-mismatch",
+        help="env task (default: the run's, else the env's, thrust_tracking); a policy is refused on another "
+        "task than the one it was trained on (its run_config.json says which) unless --allow-task-mismatch",
     )
     p.add_argument(
         "--allow-task-mismatch",

@@ -65,7 +65,7 @@ from agents.envs import DEFAULT_ENV_ID, MAX_FRAME_STACK
 from agents.hyperparams import check_rollout, hyperparams_for, split_hyperparams
 from agents.residual import ResidualScale, check_residual_scale, parse_residual_scale
 from agents.rules import RULES
-from piezotail_env.tasks import TASKS
+from piezotail_env.tasks import DEFAULT_TASK, TASKS, make_task
 
 __all__ = ["TrainSettings", "build_parser", "main", "preflight", "resolve_settings", "train"]
 
@@ -135,7 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--task",
         choices=TASKS,
         default=None,
-        help="environment task and hyperparameter set (default: tradeoff; on --resume: the run's)",
+        help=f"environment task and hyperparameter set (default: {DEFAULT_TASK}; on --resume: the run's): "
+        + "; ".join(f"{n}, a {make_task(n).role}: {make_task(n).description}" for n in TASKS)
+        + " (a benchmark: learned policies beat its rule; a check: its rule is near-optimal, docs/tasks.md)",
     )
     p.add_argument(
         "--algo",
@@ -383,7 +385,7 @@ def resolve_settings(args: argparse.Namespace) -> TrainSettings:  # noqa: C901 -
         if changed:
             raise ValueError(f"--hyperparams: {', '.join(changed)} shape(s) the network, which a resumed "
                              "model cannot change; start a new run instead")  # fmt: skip
-    task = args.task or saved.get("task", "tradeoff")
+    task = args.task or saved.get("task", DEFAULT_TASK)
     if task not in TASKS:
         raise ValueError(f"--resume: the run's task {task!r} is none of {list(TASKS)}")
     if saved.get("task") not in (None, task):

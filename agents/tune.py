@@ -3,14 +3,16 @@
 Two commands share one design: a *study* in an Optuna storage (a SQLAlchemy URL: a sqlite file under
 ``--out`` by default, a server database such as PostgreSQL for several machines) holds a fixed set of
 *slots*, one waiting trial each, enqueued once; every process that runs the same command against the
-same storage and study name claims waiting trials one at a time and trains PPO on each (through
+same storage and study name claims waiting trials one at a time and trains on each (PPO, SAC or TD3,
+``--algo``; through
 :mod:`agents.train`, so every check, checkpoint and signal rule of ``train.py`` applies), until none
 is left. Any number of processes, on any number of machines, may join or leave at any time.
 
 * ``search``: ``--trials N`` slots; the sampler (TPE by default) draws each slot's hyperparameters
-  from :data:`SEARCH_SPACE` (data, with the reason for each range), a periodic deterministic
-  evaluation is reported to the trial and a median pruner stops the poor ones early. The objective
-  is the mean episode return of the last evaluation (the env's own rewards, not normalised).
+  from the algorithm's space in :data:`SEARCH_SPACES` (data, with the reason for each range), a
+  periodic deterministic evaluation is reported to the trial and a median pruner stops the poor ones
+  early. The objective is the mean episode return of the last evaluation (the env's own rewards, not
+  normalised).
 * ``seeds``: one slot per seed of ``--seeds``, the seed fixed in the slot; the same hyperparameters
   for all (``--hyperparams``, or the best trial of a search study: ``--hyperparams-from``).
 
@@ -57,11 +59,13 @@ from agents.cli_utils import (
     one_line,
     parse_kv_pairs,
 )
+from agents.envs import MAX_FRAME_STACK
 from piezotail_env.cluster import EXTRA_HINT
-from piezotail_env.tasks import TASKS
+from piezotail_env.tasks import DEFAULT_TASK, TASKS
 
 __all__ = [
     "SEARCH_SPACE",
+    "SEARCH_SPACES",
     "TrialEvalCallback",
     "build_parser",
     "check_space",
@@ -83,7 +87,7 @@ MAX_SLOTS = 100_000
 #: Seconds a joining process waits for the study's creator to enqueue the slots.
 READY_TIMEOUT_S = 120.0
 
-#: The search space of ``search``: one entry per PPO hyperparameter (dotted keys nest, as in
+#: The search space of ``search --algo ppo``: one entry per PPO hyperparameter (dotted keys nest, as in
 #: ``--hyperparams``). ``kind`` is ``float`` (``low``, ``high``, ``log``), ``int`` (``low``, ``high``,
 #: ``log``) or ``categorical`` (``choices``: numbers or strings; ``values`` maps a string choice to
 #: the hyperparameter's value). ``why`` is the reason for the range (shown by ``--help``). The
@@ -107,9 +111,9 @@ SEARCH_SPACE: dict[str, dict[str, Any]] = {
         "why": "passes over each rollout: expensive samples are re-used; the clip bounds the overfit",
     },
     "gamma": {
-        "kind": "categorical", "choices": [0.95, 0.99, 0.995, 0.999],
-        "why": "discount: near 1 for the stationary tradeoff task, about 0.95 for the nearly myopic "
-        "thrust tracking (docs/training.md); the search decides per task",
+        "kind": "categorical", "choices": [0.95, 0.97, 0.98, 0.99, 0.995, 0.999],
+        "why": "discount: 0.95 for the nearly myopic tradeoff and thrust tracking, 0.97-0.98 for the "
+        "body's speed and the store (docs/training.md), up to 0.999; the search decides per task",
     },
     "gae_lambda": {
         "kind": "categorical", "choices": [0.9, 0.95, 0.98],
@@ -134,6 +138,70 @@ SEARCH_SPACE: dict[str, dict[str, Any]] = {
                    "128x128": {"pi": [128, 128], "vf": [128, 128]}},
         "why": "hidden layers of the policy and value networks: a 14 -> 3 map needs few ((64, 64) by "
         "default)",
+    },
+}  # fmt: skip
+
+#: The settings SAC and TD3 search alike (see :data:`SEARCH_SPACES`); the defaults of
+#: agents/hyperparams.py lie inside every range.
+_OFF_POLICY_SPACE: dict[str, dict[str, Any]] = {
+    "learning_rate": {
+        "kind": "float", "low": 1e-4, "high": 3e-3, "log": True,
+        "why": "Adam's step of the actor and critics: log-uniform over a factor 30 around SB3's 3e-4",
+    },
+    "batch_size": {
+        "kind": "categorical", "choices": [64, 128, 256, 512],
+        "why": "replay minibatch (256 by default); a run of a few thousand steps holds few transitions, "
+        "so larger batches re-use them more per gradient step",
+    },
+    "gamma": {
+        "kind": "categorical", "choices": [0.9, 0.95, 0.97, 0.98, 0.99],
+        "why": "discount: 0.95-0.98 by task (the horizon of the demand, the store or the body's speed, "
+        "docs/training.md); the search decides per task",
+    },
+    "tau": {
+        "kind": "categorical", "choices": [0.002, 0.005, 0.01, 0.02],
+        "why": "Polyak rate of the target networks, around SB3's 0.005",
+    },
+    "learning_starts": {
+        "kind": "categorical", "choices": [100, 250, 500, 1000],
+        "why": "random-command steps that fill the buffer before learning (500, about 8 episodes, by "
+        "default): each costs a coupled solve, so fewer start learning sooner",
+    },
+    "gradient_steps": {
+        "kind": "categorical", "choices": [1, 2, 4],
+        "why": "gradient steps per env step (2 by default): an env step costs about 50 of them, so a "
+        "higher update-to-data ratio is cheap; too high overfits the critics to a small buffer",
+    },
+    "policy_kwargs.net_arch": {
+        "kind": "categorical", "choices": ["64x64", "256x256", "400x300"],
+        "values": {"64x64": [64, 64], "256x256": [256, 256], "400x300": [400, 300]},
+        "why": "hidden layers of the actor and critics ((256, 256) by default, SB3's; (400, 300) is the "
+        "TD3 paper's)",
+    },
+}  # fmt: skip
+
+#: The search space of each algorithm (``search --algo``), as :data:`SEARCH_SPACE` is PPO's.
+SEARCH_SPACES: dict[str, dict[str, dict[str, Any]]] = {
+    "ppo": SEARCH_SPACE,
+    "sac": {
+        **_OFF_POLICY_SPACE,
+        "ent_coef": {
+            "kind": "categorical", "choices": ["auto", "auto_0.1", "0.01", "0.001"],
+            "values": {"0.01": 0.01, "0.001": 0.001},
+            "why": "entropy coefficient: tuned towards the target entropy ('auto', the default, from 1 "
+            "or from 0.1) or fixed",
+        },
+    },
+    "td3": {
+        **_OFF_POLICY_SPACE,
+        "action_noise.sigma": {
+            "kind": "categorical", "choices": [0.05, 0.1, 0.2, 0.3],
+            "why": "std of TD3's Gaussian exploration noise in action units ([-1, 1]; 0.1 by default)",
+        },
+        "policy_delay": {
+            "kind": "categorical", "choices": [1, 2, 3],
+            "why": "critic updates per actor update (2 by default, the TD3 paper's)",
+        },
     },
 }  # fmt: skip
 
@@ -187,7 +255,7 @@ def _dotted_keys(tree: dict[str, Any], prefix: str = "") -> set[str]:
 def sample_hyperparams(trial, space: dict[str, dict[str, Any]], fixed: dict[str, Any], n_envs: int) -> dict:
     """The hyperparameter overrides of one trial: every dimension of ``space`` that ``fixed`` (the
     ``--hyperparams`` overrides) does not set, drawn by the trial's sampler, then ``fixed`` merged in;
-    ``batch_size`` capped at ``n_steps * n_envs``.
+    PPO's ``batch_size`` capped at ``n_steps * n_envs``.
 
     :param trial: an :class:`optuna.Trial`.
     :return: nested overrides for :func:`agents.hyperparams.hyperparams_for`.
@@ -206,8 +274,8 @@ def sample_hyperparams(trial, space: dict[str, dict[str, Any]], fixed: dict[str,
             value = dim.get("values", {}).get(value, value)
         _set_dotted(out, key, value)
     out = deep_merge(out, fixed)
-    if "batch_size" in out:
-        out["batch_size"] = min(int(out["batch_size"]), int(out.get("n_steps", 2048)) * n_envs)
+    if "batch_size" in out and "n_steps" in out:  # PPO: no minibatch longer than the rollout
+        out["batch_size"] = min(int(out["batch_size"]), int(out["n_steps"]) * n_envs)
     return out
 
 
@@ -430,8 +498,9 @@ class _Stopped(Exception):
 
 
 def _train_argv(args: argparse.Namespace, seed: int, out: Path, overrides: dict[str, Any]) -> list[str]:
-    argv = ["--task", args.task, "--timesteps", str(args.timesteps), "--n-envs", str(args.n_envs),
-            "--seed", str(seed), "--out", str(out), "--overwrite", "--eval-freq", "0",
+    argv = ["--task", args.task, "--algo", args.algo, "--timesteps", str(args.timesteps),
+            "--n-envs", str(args.n_envs), "--seed", str(seed), "--out", str(out), "--overwrite",
+            "--eval-freq", "0",
             "--checkpoint-freq", str(args.checkpoint_freq), "--no-progress-bar", "--verbose",
             str(args.train_verbose), "--torch-threads", str(args.torch_threads)]  # fmt: skip
     if args.env_kwargs:
@@ -440,6 +509,10 @@ def _train_argv(args: argparse.Namespace, seed: int, out: Path, overrides: dict[
         argv += ["--hyperparams", *_flatten(overrides)]
     if args.max_episode_steps is not None:
         argv += ["--max-episode-steps", str(args.max_episode_steps)]
+    if args.residual_scale is not None:
+        argv += ["--residual-scale", args.residual_scale]
+    if args.frame_stack is not None:
+        argv += ["--frame-stack", str(args.frame_stack)]
     return argv
 
 
@@ -466,7 +539,8 @@ def _eval_env_factory(settings) -> Callable[[], Any]:
 
     _, _, norm = split_hyperparams(settings.hyperparams)
     env_args = {"env_id": settings.env_id, "task": settings.task, "env_kwargs": settings.env_kwargs,
-                "max_episode_steps": settings.max_episode_steps}  # fmt: skip
+                "max_episode_steps": settings.max_episode_steps, "residual_scale": settings.residual_scale,
+                "frame_stack": settings.frame_stack}  # fmt: skip
 
     def make() -> Any:
         venv = make_vec_env(1, settings.seed + 10_000, vec_env="dummy", **env_args)
@@ -547,14 +621,17 @@ class _Objective:
 
 # ---------------------------------------------------------------------------- the command line
 def _space_epilog() -> str:
-    lines = []
-    for key, dim in SEARCH_SPACE.items():
-        if dim["kind"] == "categorical":
-            rng = "{" + ", ".join(str(c) for c in dim["choices"]) + "}"
-        else:
-            rng = f"[{dim['low']:g}, {dim['high']:g}]{' log' if dim.get('log') else ''}"
-        lines.append(f"{key} {rng}: {dim['why']}")
-    return "; ".join(lines)
+    parts = []
+    for algo, space in SEARCH_SPACES.items():
+        lines = []
+        for key, dim in space.items():
+            if dim["kind"] == "categorical":
+                rng = "{" + ", ".join(str(c) for c in dim["choices"]) + "}"
+            else:
+                rng = f"[{dim['low']:g}, {dim['high']:g}]{' log' if dim.get('log') else ''}"
+            lines.append(f"{key} {rng}: {dim['why']}")
+        parts.append(f"{algo.upper()}: " + "; ".join(lines))
+    return " || ".join(parts)
 
 
 def _common_options(p: argparse.ArgumentParser) -> None:
@@ -578,10 +655,17 @@ def _common_options(p: argparse.ArgumentParser) -> None:
         "--study-name",
         default=None,
         metavar="NAME",
-        help="the study in the storage (default: '<command>-<task>'); processes with the same "
+        help="the study in the storage (default: '<command>-<task>' for PPO, '<command>-<algo>-<task>' "
+        "for SAC and TD3); processes with the same "
         "storage and name share its slots, and must give the same options (checked)",
     )
-    p.add_argument("--task", choices=TASKS, default="tradeoff", help="env task (default tradeoff)")
+    p.add_argument("--task", choices=TASKS, default=DEFAULT_TASK, help=f"env task (default {DEFAULT_TASK})")
+    p.add_argument(
+        "--algo",
+        choices=tuple(SEARCH_SPACES),
+        default="ppo",
+        help="SB3 algorithm of every trial (default ppo); a search draws from its own space (below)",
+    )
     p.add_argument(
         "--timesteps",
         type=int_in_range(1, 10**12),
@@ -608,7 +692,23 @@ def _common_options(p: argparse.ArgumentParser) -> None:
         nargs="+",
         default=None,
         metavar="KEY=VALUE",
-        help="PPO settings fixed for every trial, as for train.py; a key given here is not searched",
+        help="settings of the algorithm fixed for every trial, as for train.py; a key given here is not "
+        "searched",
+    )
+    p.add_argument(
+        "--residual-scale",
+        default=None,
+        metavar="S",
+        help="every trial learns a residual policy on the task's rule, as train.py --residual-scale "
+        "(S in (0, 2], or one scale per action entry: 0.3,2,0.3); default: none",
+    )
+    p.add_argument(
+        "--frame-stack",
+        type=int_in_range(1, MAX_FRAME_STACK),
+        default=None,
+        metavar="K",
+        help=f"every trial's policy sees the latest K observations, as train.py --frame-stack, K in [1, "
+        f"{MAX_FRAME_STACK}]; default: 1",
     )
     p.add_argument(
         "--max-episode-steps",
@@ -674,8 +774,8 @@ def build_parser() -> OneLineArgumentParser:
     """The command line of ``python -m agents.tune``."""
     p = OneLineArgumentParser(
         prog=PROG,
-        description="Hyperparameter search ('search') and multi-seed training ('seeds') of PPO on "
-        "PiezoTail-v0, on an Optuna storage shared by any number of processes and machines: run the same "
+        description="Hyperparameter search ('search') and multi-seed training ('seeds') of PPO, SAC or TD3 "
+        "on PiezoTail-v0, on an Optuna storage shared by any number of processes and machines: run the same "
         "command in each (e.g. a SLURM array job, docs/cluster.md); each claims the study's waiting slots "
         "one at a time until none is left, and no slot (no seed) is run by two processes. Needs the "
         f"cluster extra ({EXTRA_HINT}).",
@@ -687,11 +787,11 @@ def build_parser() -> OneLineArgumentParser:
     s = sub.add_parser(
         "search",
         help="hyperparameter search: --trials slots, each trained with hyperparameters the sampler draws",
-        description="Search PPO's hyperparameters: the study holds --trials slots; each is trained with "
-        "hyperparameters drawn by the sampler from the search space below (--hyperparams fixes some), "
+        description="Search the hyperparameters of --algo: the study holds --trials slots; each is trained "
+        "with hyperparameters drawn by the sampler from the search space below (--hyperparams fixes some), "
         "evaluated every --eval-freq steps (reported for pruning) and at the end; the objective is the "
         "final mean evaluation return (maximised).",
-        epilog="Search space (agents/tune.py SEARCH_SPACE): " + _space_epilog().replace("%", "%%"),
+        epilog="Search spaces (agents/tune.py SEARCH_SPACES): " + _space_epilog().replace("%", "%%"),
     )
     s.add_argument(
         "--trials",
@@ -730,7 +830,7 @@ def build_parser() -> OneLineArgumentParser:
     d = sub.add_parser(
         "seeds",
         help="train the same settings with several seeds, one slot per seed",
-        description="Train PPO with the same settings and each seed of --seeds (one slot per seed, "
+        description="Train --algo with the same settings and each seed of --seeds (one slot per seed, "
         "claimed by one process); each run is evaluated at the end (and every --eval-freq steps). "
         "Prints the mean and spread of the final returns.",
     )
@@ -755,8 +855,8 @@ def build_parser() -> OneLineArgumentParser:
 def _settings(args: argparse.Namespace, fixed: dict[str, Any], space: dict[str, Any] | None,
               slots: list[dict[str, Any]]) -> dict[str, Any]:  # fmt: skip
     """What the study's runs depend on (every process must agree)."""
-    keys = ("mode", "task", "timesteps", "n_envs", "max_episode_steps", "eval_freq", "eval_episodes",
-            "checkpoint_freq")  # fmt: skip
+    keys = ("mode", "task", "algo", "timesteps", "n_envs", "max_episode_steps", "residual_scale",
+            "frame_stack", "eval_freq", "eval_episodes", "checkpoint_freq")  # fmt: skip
     out = {k: getattr(args, k) for k in keys}
     out.update(env_kwargs=parse_kv_pairs(args.env_kwargs, option="--env-kwargs"), hyperparams=fixed,
                slots=slots)  # fmt: skip
@@ -786,15 +886,15 @@ def _check(args: argparse.Namespace):
     if args.mode == "seeds":
         space, slots = None, [{"seed": s} for s in parse_seeds(args.seeds)]
     else:
-        space, slots = SEARCH_SPACE, [{} for _ in range(args.trials)]
+        space, slots = SEARCH_SPACES[args.algo], [{} for _ in range(args.trials)]
         check_space(space)
-    _check_hyperparams(args.task, fixed, space)
+    _check_hyperparams(args.task, fixed, space, args.algo)
     args.out = check_output_dir(args.out, "--out")
     url = args.storage or f"sqlite:///{(args.out / 'optuna.db').resolve()}"
     storage = open_storage(url, args.heartbeat, args.max_retries)
     if getattr(args, "hyperparams_from", None) is not None:
         fixed = deep_merge(_best_hyperparams(storage, args.hyperparams_from), fixed)
-        _check_hyperparams(args.task, fixed, space)
+        _check_hyperparams(args.task, fixed, space, args.algo)
     probe = args.out / ".preflight"  # train.py's own checks, once, before any slot is claimed
     _train_settings(_train_argv(args, slots[0].get("seed", getattr(args, "seed", 0)), probe, fixed))
     _remove_tree(probe)
@@ -805,23 +905,25 @@ def _check(args: argparse.Namespace):
                   else optuna.pruners.NopPruner())  # fmt: skip
     else:
         sampler, pruner = optuna.samplers.RandomSampler(), optuna.pruners.NopPruner()
-    name = args.study_name or f"{args.mode}-{args.task}"
+    name = args.study_name or "-".join([args.mode, *([args.algo] if args.algo != "ppo" else []), args.task])
     study = _open_study(storage, name, _settings(args, fixed, space, slots), slots, sampler, pruner)
     return study, _Objective(args, space, fixed, study)
 
 
-def _check_hyperparams(task: str, fixed: dict[str, Any], space: dict[str, dict[str, Any]] | None) -> None:
-    """The fixed settings, and with them every end of every range of ``space``, are valid PPO settings."""
+def _check_hyperparams(task: str, fixed: dict[str, Any], space: dict[str, dict[str, Any]] | None,
+                       algo: str = "ppo") -> None:  # fmt: skip
+    """The fixed settings, and with them every end of every range of ``space``, are valid ``algo``
+    settings."""
     from agents.hyperparams import hyperparams_for
 
     try:
-        hyperparams_for(task, fixed)
+        hyperparams_for(task, fixed, algo)
         for key, dim in (space or {}).items():
             ends = dim["choices"] if dim["kind"] == "categorical" else [dim["low"], dim["high"]]
             for v in ends:
                 hp: dict[str, Any] = {}
                 _set_dotted(hp, key, dim.get("values", {}).get(v, v) if isinstance(v, str) else v)
-                hyperparams_for(task, deep_merge(hp, fixed))
+                hyperparams_for(task, deep_merge(hp, fixed), algo)
     except ValueError as exc:
         raise ValueError(f"--hyperparams: {exc}") from None
 
@@ -904,7 +1006,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         _work(study, objective)
         print(f"{PROG}: {_summary(study, args.out)}")
         return stopping.exit_code() if stopping.stop_requested() else 0
-    except KeyboardInterrupt:  # a third signal during a PPO update, after the slot was enqueued again
+    except KeyboardInterrupt:  # a third signal during an update, after the slot was enqueued again
         return stopping.exit_code()
     finally:
         if installed_here:

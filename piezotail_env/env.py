@@ -16,7 +16,7 @@ from piezotail_env.kinematics import PitchController
 from piezotail_env.simulate import ENV_STEP_KNEE_REDUCED_FREQUENCY, ENV_STEPS_PER_CYCLE, steps_per_cycle
 from piezotail_env.solvers.base import Solver, SolverError, Trajectory
 from piezotail_env.solvers.registry import FIDELITIES, fidelity_info, make_solver
-from piezotail_env.tasks import OBSERVED_SPEED_SCALE_M_S, TASKS, RewardScales, Task, make_task
+from piezotail_env.tasks import DEFAULT_TASK, OBSERVED_SPEED_SCALE_M_S, TASKS, RewardScales, Task, make_task
 from piezotail_env.validation import check_count, check_nonnegative, check_range, check_real
 
 __all__ = ["FIDELITIES", "TASKS", "PiezoTailEnv"]
@@ -122,9 +122,10 @@ class PiezoTailEnv(gym.Env):
     ``info["solver_failed"] = True`` and the reward is ``-failure_penalty``; call ``reset()``.
 
     ## Arguments
-    ``task`` ("tradeoff"), ``fidelity`` ("accurate", the default: the nonlinear UVLM with one
-    lattice per step in one numba call per interval, ~75 env steps/s per core, within the accuracy
-    targets of the reference at its own time step and at the environment's, docs/accurate.md;
+    ``task`` ("thrust_tracking": ``piezotail_env.tasks.DEFAULT_TASK``), ``fidelity`` ("accurate",
+    the default: the nonlinear UVLM with one lattice per step in one numba call per interval, ~75
+    env steps/s per core, within the accuracy targets of the reference at its own time step and at
+    the environment's, docs/accurate.md;
     "fast": the linearised frozen-wake UVLM, ~600 env steps/s per core, exact to first order but
     overstating the in-water resonance at large amplitude, docs/fast.md; "medium": the nonlinear
     UVLM with a coarsened far wake and a looser Newton tolerance, within ~1-2 % of the reference,
@@ -178,6 +179,10 @@ class PiezoTailEnv(gym.Env):
       depends on the load, and a policy that infers it can gain about 15 % over the best policy of
       the state of charge alone (benchmarks/task_headroom.py). ``store_capacity_j=0.02,
       sensor_load_range_w=(0.005, 0.03)`` give the earlier task.
+    * v0, default task "thrust_tracking" (was "tradeoff"): on ``tradeoff`` the price rule is optimal
+      to 0.7 % (a contextual bandit), so ``gym.make("PiezoTail-v0")`` now gives a task on which
+      learned policies beat the hand-written rule; ``task="tradeoff"`` keeps the earlier default.
+      Each task has a ``role``, "benchmark" or "check" (docs/tasks.md).
     """
 
     #: render_fps: one frame per env step in real time at the lowest frequency of the default range
@@ -186,7 +191,7 @@ class PiezoTailEnv(gym.Env):
 
     def __init__(
         self,
-        task: str = "tradeoff",
+        task: str = DEFAULT_TASK,
         fidelity: str = DEFAULT_FIDELITY,
         config: TailConfig | dict | None = None,
         cycles_per_step: float = 1.0,

@@ -19,7 +19,10 @@ import numpy as np
 from piezotail_env.validation import check_nonnegative, check_range, check_real, is_integer
 
 __all__ = [
+    "BENCHMARK_TASKS",
+    "DEFAULT_TASK",
     "OBSERVED_SPEED_SCALE_M_S",
+    "TASK_ROLES",
     "TASKS",
     "CruiseTask",
     "RewardScales",
@@ -69,6 +72,12 @@ class Task:
     name: ClassVar[str] = ""
     #: one line for ``--help`` texts and docs
     description: ClassVar[str] = ""
+    #: what the task is for, one of :data:`TASK_ROLES`: "benchmark", a hand-written rule leaves room
+    #: that learned policies take (they beat the rule and the best constant, docs/results.md);
+    #: "check", the task's rule is (near-)optimal, measured against the optimal policy of its
+    #: quasi-steady surrogate (``benchmarks/task_headroom.py``), so a learner should reach the rule and
+    #: beat every constant command, and cannot beat the rule by a clear margin (docs/tasks.md)
+    role: ClassVar[str] = ""
 
     def __init__(
         self,
@@ -196,6 +205,9 @@ class TradeoffTask(Task):
 
     name = "tradeoff"
     description = "trade thrust against harvested power at a changing, observed price, minus the input power"
+    #: a contextual bandit: the observed price sets each step's best gait and no step couples to the
+    #: next, so the price rule is optimal to 0.7 % on the surrogate
+    role = "check"
 
     def __init__(self, **options: Any) -> None:
         super().__init__(**options)
@@ -238,6 +250,7 @@ class ThrustTrackingTask(Task):
 
     name = "thrust_tracking"
     description = "track a changing thrust demand while harvesting, at little input power"
+    role = "benchmark"
 
     def reset(self, rng):
         self._level_steps = 0
@@ -297,6 +310,10 @@ class TagTask(Task):
 
     name = "tag"
     description = "keep a tag's sensor powered from a store the harvest charges, swimming efficiently"
+    #: the state of charge integrates the hidden load, so feedback on it acts as integral control: the
+    #: rule equals the best policy of the state of charge on the surrogate, and knowing the load is
+    #: worth 7 % on the env
+    role = "check"
     #: the state of charge an episode starts at is drawn from this range
     INITIAL_CHARGE = (0.3, 0.7)
 
@@ -399,6 +416,7 @@ class CruiseTask(Task):
 
     name = "cruise"
     description = "hold a changing target speed of a self-propelled body at the least net power"
+    role = "benchmark"
     #: the body's speed is kept within these bounds (m/s): the solvers' wake buffer is sized for the lower
     SPEED_BOUNDS = (0.15, 0.6)
 
@@ -463,11 +481,16 @@ class CruiseTask(Task):
 
 _TASKS: dict[str, type[Task]] = {}
 
+#: The roles a task can have (:attr:`Task.role`).
+TASK_ROLES = ("benchmark", "check")
+
 
 def register_task(cls: type[Task]) -> type[Task]:
-    """Register a :class:`Task` subclass under its ``name`` (new names only)."""
+    """Register a :class:`Task` subclass under its ``name`` (new names only) and its ``role``."""
     if not cls.name or cls.name in _TASKS:
         raise ValueError(f"a task needs a new, non-empty name, got {cls.name!r}")
+    if cls.role not in TASK_ROLES:
+        raise ValueError(f"task {cls.name!r}: role must be one of {TASK_ROLES}, got {cls.role!r}")
     _TASKS[cls.name] = cls
     return cls
 
@@ -486,3 +509,7 @@ register_task(CruiseTask)
 
 #: The registered task names, in registration order.
 TASKS: tuple[str, ...] = tuple(_TASKS)
+#: The tasks on which learned policies beat the hand-written rule (role "benchmark").
+BENCHMARK_TASKS: tuple[str, ...] = tuple(n for n, c in _TASKS.items() if c.role == "benchmark")
+#: The env's task when none is named: the first benchmark, a task on which learning beats the rule.
+DEFAULT_TASK = "thrust_tracking"

@@ -42,7 +42,7 @@ def test_registration_and_make_by_module_path():
     obs, r, term, trunc, info = env.step(env.action_space.sample())
     assert type(r) is float and type(term) is bool and type(trunc) is bool
     for key in ("thrust_n", "harvested_power_w", "input_power_w", "voltage_rms_v", "propulsive_efficiency",
-                "newton_iterations", "reward_thrust", "reward_harvest", "reward_effort"):  # fmt: skip
+                "newton_iterations", "reward_tracking", "reward_harvest", "reward_effort"):  # fmt: skip
         assert key in info and math.isfinite(info[key])
 
 

@@ -26,8 +26,9 @@ SHORT = ["--episodes", "1", "--max-episode-steps", "2", "--no-plots"]
 def run(tmp_path_factory):
     """A tiny trained tradeoff run (32 steps)."""
     out = tmp_path_factory.mktemp("evalhard") / "run"
-    assert tr.main(["--timesteps", "32", "--n-envs", "1", "--seed", "0", "--out", str(out), "--env-kwargs",
-                    *TINY_ENV, "--hyperparams", "n_steps=32", "batch_size=32", "n_epochs=1",
+    assert tr.main(["--task", "tradeoff", "--timesteps", "32", "--n-envs", "1", "--seed", "0", "--out",
+                    str(out), "--env-kwargs", *TINY_ENV, "--hyperparams", "n_steps=32", "batch_size=32",
+                    "n_epochs=1",
                     "--max-episode-steps", "8", "--no-progress-bar", "--verbose", "0", "--eval-freq", "0",
                     "--checkpoint-freq", "0"]) == 0  # fmt: skip
     return out

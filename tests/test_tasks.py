@@ -144,3 +144,25 @@ def test_a_bad_price_range_names_the_parameter(bad):
         make_task("tradeoff", harvest_price_range=bad)
     with pytest.raises(ValueError, match="harvest_price_range"):
         gym.make("PiezoTail-v0", harvest_price_range=bad)
+
+
+def test_every_task_has_a_role_and_the_env_default_is_a_benchmark():
+    from piezotail_env.tasks import BENCHMARK_TASKS, DEFAULT_TASK, TASK_ROLES, TASKS
+
+    assert all(make_task(name).role in TASK_ROLES for name in TASKS)
+    assert DEFAULT_TASK in BENCHMARK_TASKS
+    env = gym.make("PiezoTail-v0", fidelity="fast")
+    try:
+        assert env.unwrapped.task.name == DEFAULT_TASK
+    finally:
+        env.close()
+
+
+def test_a_task_without_a_role_is_refused():
+    from piezotail_env.tasks import Task, register_task
+
+    class Unsorted(Task):
+        name = "unsorted"
+
+    with pytest.raises(ValueError, match="role must be one of"):
+        register_task(Unsorted)

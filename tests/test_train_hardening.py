@@ -323,7 +323,7 @@ BAD_RESUMES = {
     ),  # fmt: skip
     "network change": (lambda d: None, ["--hyperparams", "policy_kwargs.net_arch=[8]"]),
     "bad env kwargs": (lambda d: None, ["--env-kwargs", "steps_per_cycle=3"]),
-    "other task": (lambda d: None, ["--task", "thrust_tracking"]),
+    "other task": (lambda d: None, ["--task", "tradeoff"]),
 }
 
 

@@ -56,7 +56,7 @@ def slot_trials(study):
 def test_two_processes_split_the_seeds_and_never_run_one_twice(tmp_path):
     argv = ["seeds", "--seeds", "0-3", "--out", str(tmp_path), *TINY, *SMALL_PPO]
     finish([start(argv), start(argv)])
-    trials = slot_trials(load(tmp_path, "seeds-tradeoff"))
+    trials = slot_trials(load(tmp_path, "seeds-thrust_tracking"))
     assert sorted(t.params["seed"] for t in trials) == [0, 1, 2, 3]  # each seed once: no duplicate
     assert all(t.state.name == "COMPLETE" and t.value is not None for t in trials)
     # which process claims how many slots is a race (one may take all four when the other starts
@@ -66,14 +66,14 @@ def test_two_processes_split_the_seeds_and_never_run_one_twice(tmp_path):
         assert cfg["seed"] == t.params["seed"] and cfg["status"] == "finished" and len(cfg["sessions"]) == 1
     # the same command again: nothing left to do, nothing added
     assert tune.main(argv[:]) == 0
-    assert len(load(tmp_path, "seeds-tradeoff").trials) == len(trials) + 0
+    assert len(load(tmp_path, "seeds-thrust_tracking").trials) == len(trials) + 0
 
 
 def test_two_processes_share_a_search_of_n_trials(tmp_path):
     argv = ["search", "--trials", "4", "--pruner", "none", "--out", str(tmp_path), *TINY, "--hyperparams",
             "n_epochs=2", "n_steps=32"]  # fmt: skip
     finish([start(argv), start(argv)])
-    trials = slot_trials(load(tmp_path, "search-tradeoff"))
+    trials = slot_trials(load(tmp_path, "search-thrust_tracking"))
     assert sorted(t.user_attrs[tune.SLOT_ATTR] for t in trials) == [0, 1, 2, 3]  # 4 in all, not 4 each
     assert all(t.state.name == "COMPLETE" for t in trials)
     for t in trials:  # sampled from the space; the fixed settings not searched
@@ -108,11 +108,11 @@ def test_a_stopped_slot_is_enqueued_again_and_a_rerun_finishes_it(tmp_path):
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130 and "Traceback" not in err and "enqueued again" in err, err
-    trials = load(tmp_path, "seeds-tradeoff").trials
+    trials = load(tmp_path, "seeds-thrust_tracking").trials
     assert [t.state.name for t in trials] == ["FAIL", "WAITING"]
     assert trials[1].system_attrs["fixed_params"] == {"seed": 0}
     assert tune.main(argv) == 0  # the rerun
-    trials = load(tmp_path, "seeds-tradeoff").trials
+    trials = load(tmp_path, "seeds-thrust_tracking").trials
     assert [t.state.name for t in trials] == ["FAIL", "COMPLETE"] and trials[1].params == {"seed": 0}
 
 
@@ -142,19 +142,36 @@ def test_check_space_refuses_a_malformed_space(space, words):
         tune.check_space(space)
 
 
-def test_the_search_space_is_valid_and_holds_the_defaults():
+@pytest.mark.parametrize("algo", ["ppo", "sac", "td3"])
+def test_each_search_space_is_valid_and_holds_the_defaults_of_every_task(algo):
     from agents.hyperparams import HYPERPARAMS
 
-    tune.check_space(tune.SEARCH_SPACE)
-    for key, dim in tune.SEARCH_SPACE.items():
-        assert dim["why"]
-        default = HYPERPARAMS["ppo"]["tradeoff"]
-        for part in key.split("."):
-            default = default[part]
-        if dim["kind"] == "categorical":
-            assert default in [dim.get("values", {}).get(c, c) for c in dim["choices"]], key
-        elif key != "ent_coef":  # 0 by default, outside any log range
-            assert dim["low"] <= default <= dim["high"], key
+    space = tune.SEARCH_SPACES[algo]
+    tune.check_space(space)
+    for task, defaults in HYPERPARAMS[algo].items():
+        for key, dim in space.items():
+            assert dim["why"]
+            default = defaults
+            for part in key.split("."):
+                default = default[part]
+            if dim["kind"] == "categorical":
+                assert default in [dim.get("values", {}).get(c, c) for c in dim["choices"]], (task, key)
+            elif key != "ent_coef":  # PPO's is 0 by default, outside any log range
+                assert dim["low"] <= default <= dim["high"], (task, key)
+
+
+def test_a_residual_sac_search_draws_from_the_sac_space_and_trains_that_policy(tmp_path):
+    argv = ["search", "--algo", "sac", "--trials", "1", "--pruner", "none", "--out", str(tmp_path), *TINY,
+            "--residual-scale", "0.3,0,0", "--frame-stack", "2",
+            "--hyperparams", "learning_starts=16", "buffer_size=1000", "batch_size=16"]  # fmt: skip
+    assert tune.main(argv) == 0
+    (trial,) = slot_trials(load(tmp_path, "search-sac-thrust_tracking"))
+    assert trial.state.name == "COMPLETE"
+    assert set(trial.params) == set(tune.SEARCH_SPACES["sac"]) - {"learning_starts", "batch_size"}
+    cfg = json.loads((Path(trial.user_attrs["run_dir"]) / "run_config.json").read_text())
+    assert cfg["algo"] == "sac" and cfg["hyperparams"]["learning_starts"] == 16
+    assert cfg["residual_scale"] == [0.3, 0.0, 0.0] and cfg["frame_stack"] == 2
+    assert cfg["hyperparams"]["gamma"] == trial.params["gamma"]
 
 
 def test_bad_options_are_one_line_errors(tmp_path, capsys):
