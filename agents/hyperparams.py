@@ -65,8 +65,8 @@ TASK_GAMMA: dict[str, float] = {
     # must span a few segments (1 / (1 - gamma) = 50 steps, most of a 64-step episode)
     "tag": 0.98,
     # the body's speed carries a gait's consequences: its time constant is 1 s (5-13 steps at the
-    # gaits that hold the targets) and a target is held 6-16 steps, so the horizon spans about two
-    # targets (1 / (1 - gamma) = 33 steps)
+    # gaits that hold the targets) and a target is held 0.5-1.2 s (6-16 steps at 13 Hz), so the
+    # horizon spans about two targets (1 / (1 - gamma) = 33 steps)
     "cruise": 0.97,
 }
 

@@ -10,6 +10,11 @@ file re-prints the table without running)
    (interpolated linearly in U, theta_0 and f) equal to the body's drag D_ref (U* / U_ref)^2
    within 1 %, the input power less the harvest least; beside it the cheapest gait at 13 Hz (the
    hand-written rule's frequency). Printed as a table.
+3. The steady headroom over the rule's frequency: the net power that the cheapest gait saves over
+   the cheapest 13 Hz gait, averaged over targets uniform on the task's range (41 targets), and
+   what that saving is worth to the task's return over an episode (its effort weight, per 0.1 s,
+   over 4.8 s): what a policy could gain over one at 13 Hz once every target is held, transients
+   left out.
 """
 
 from __future__ import annotations
@@ -70,7 +75,7 @@ def _interpolants(rows: list[dict]) -> dict[str, RegularGridInterpolator]:
     return out
 
 
-def cheapest_gaits(rows: list[dict]) -> list[dict]:
+def cheapest_gaits(rows: list[dict], targets: tuple[float, ...] = TARGETS_M_S) -> list[dict]:
     """For each target speed, the cheapest gait that holds it (all frequencies, and 13 Hz only):
     along each frequency of a fine grid the amplitude whose interpolated thrust is the drag (the
     thrust rises monotonically with the amplitude at every grid frequency and speed), and there the
@@ -80,7 +85,7 @@ def cheapest_gaits(rows: list[dict]) -> list[dict]:
     fn = _interpolants(rows)
     thetas = np.linspace(AMPLITUDES_DEG[0], AMPLITUDES_DEG[-1], 1001)
     out = []
-    for u in TARGETS_M_S:
+    for u in targets:
         drag = task.body_drag_n * (u / u_ref) ** 2
         gaits = []
         for f in np.linspace(FREQUENCIES_HZ[0], FREQUENCIES_HZ[-1], 221):
@@ -99,6 +104,24 @@ def cheapest_gaits(rows: list[dict]) -> list[dict]:
                     "frequency_hz": best[2], "net_power_w": best[0], "13hz_pitch_amplitude_deg": at13[1],
                     "13hz_frequency_hz": 13.0, "13hz_net_power_w": at13[0]})  # fmt: skip
     return out
+
+
+def steady_headroom(rows: list[dict], n_targets: int = 41) -> dict[str, float]:
+    """The mean net power (W) that the cheapest gait saves over the cheapest 13 Hz gait, targets
+    uniform on the task's range, and its worth to an episode's return: effort_weight x saving /
+    P_ref per :attr:`~piezotail_env.tasks.CruiseTask.REWARD_INTERVAL_S`, over
+    ``episode_duration_s``."""
+    task = make_task("cruise")
+    cfg = pt.TailConfig()
+    t_ref = 0.5 * cfg.fluid_density * cfg.freestream_speed_m_s**2 * cfg.span_m * cfg.chord_m
+    p_ref = t_ref * cfg.freestream_speed_m_s
+    targets = tuple(float(u) for u in np.linspace(*task.target_speed_range, n_targets))
+    gaits = cheapest_gaits(rows, targets)
+    saving = float(np.mean([g["13hz_net_power_w"] - g["net_power_w"] for g in gaits]))
+    at13 = float(np.mean([g["13hz_net_power_w"] for g in gaits]))
+    intervals = task.episode_duration_s / task.REWARD_INTERVAL_S
+    return {"mean_saving_w": saving, "mean_13hz_net_power_w": at13,
+            "return_per_episode": task.effort_weight * saving / p_ref * intervals}  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -129,6 +152,10 @@ def main(argv: list[str] | None = None) -> None:
             f"{r['frequency_hz']:.1f} Hz | {r['net_power_w']:.3f} | {r['13hz_pitch_amplitude_deg']:.1f} deg "
             f"| {r['13hz_net_power_w']:.3f} | +{100 * extra:.0f} % |"
         )
+    h = steady_headroom(rows)
+    print(f"steady headroom over 13 Hz, targets uniform on the range: {1e3 * h['mean_saving_w']:.1f} mW of "
+          f"{1e3 * h['mean_13hz_net_power_w']:.0f} mW net power, worth {h['return_per_episode']:.2f} per "
+          "episode of the return")  # fmt: skip
 
 
 if __name__ == "__main__":

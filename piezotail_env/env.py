@@ -103,21 +103,24 @@ class PiezoTailEnv(gym.Env):
     the fraction of the sensor's load that the energy store could not cover in the step
     (:class:`piezotail_env.tasks.TagTask`: a ``store_capacity_j`` store charged by the harvest,
     a hidden load drawn from ``sensor_load_range_w`` in segments of ``demand_segment_steps``).
-    ``cruise``: ``-speed_weight * |U - U_target| / U_ref - effort_weight * (P_in - P_h) / P_ref``: the
-    tail propels a body of drag ``body_drag_n`` at U_ref = U_inf and speed time constant
-    ``body_time_constant_s``, the target speed drawn from ``target_speed_range`` in segments of
-    ``demand_segment_steps``, U the body's speed after the step, and the next step swims at it
-    (:class:`piezotail_env.tasks.CruiseTask`; fidelities whose flow speed can change only).
+    ``cruise``: ``-(dt / 0.1 s) (speed_weight * e / U_ref + effort_weight * (P_in - P_h) / P_ref)``,
+    the cost over the step's duration dt: the tail propels a body of drag ``body_drag_n`` at U_ref =
+    U_inf and speed time constant ``body_time_constant_s``, the target speed drawn from
+    ``target_speed_range`` and held for ``target_hold_s`` seconds, e the mean of |U - U_target| over
+    the step, and the next step swims at the body's speed; the task ends the episode (truncated)
+    after ``episode_duration_s`` seconds (:class:`piezotail_env.tasks.CruiseTask`; fidelities whose
+    flow speed can change only).
     ``info`` carries every term, and the tag's ``stored_energy_j``, ``state_of_charge``,
     ``sensor_load_w`` and ``uncovered_energy_j``, the tradeoff's ``harvest_price``, the cruise's
-    ``speed_m_s`` and ``target_speed_m_s``.
+    ``speed_m_s``, ``target_speed_m_s`` and ``elapsed_s``.
 
     ## Starting State
     The tail at rest in still relative flow; the initial command is drawn uniformly from the action
     space with ``self.np_random`` and held for ``spin_up_cycles`` cycles (not counted as a step).
 
     ## Episode End
-    Truncation by the ``TimeLimit`` wrapper of the registration (``max_episode_steps``).
+    Truncation by the ``TimeLimit`` wrapper of the registration (``max_episode_steps``), or by the
+    task (``cruise``: after ``episode_duration_s`` of swimming).
     ``terminated`` only when the solver fails (no convergence or a non-finite state): then
     ``info["solver_failed"] = True`` and the reward is ``-failure_penalty``; call ``reset()``.
 
@@ -141,6 +144,7 @@ class PiezoTailEnv(gym.Env):
     ``demand_segment_steps`` ((6, 16)), ``store_capacity_j`` (0.04), ``sensor_load_range_w``
     ((0.002, 0.04)), ``flat_weight`` (2.0), ``harvest_price_range`` ((0.0, 0.3)), ``target_speed_range``
     ((0.22, 0.42), m/s), ``speed_weight`` (4.0), ``body_drag_n`` (0.3), ``body_time_constant_s`` (1.0),
+    ``target_hold_s`` ((0.5, 1.2), s), ``episode_duration_s`` (4.8, s),
     ``flow_speed_range`` (None = the config's U_inf; a task that sets the speed takes None),
     ``harvest_reference_w`` (1e-2), ``input_power_scale`` (5.0), ``failure_penalty`` (10.0),
     ``render_mode`` (None; "rgb_array": ``render()`` returns the current frame; "rgb_array_list":
@@ -183,6 +187,12 @@ class PiezoTailEnv(gym.Env):
       to 0.7 % (a contextual bandit), so ``gym.make("PiezoTail-v0")`` now gives a task on which
       learned policies beat the hand-written rule; ``task="tradeoff"`` keeps the earlier default.
       Each task has a ``role``, "benchmark" or "check" (docs/tasks.md).
+    * v0, ``cruise`` in seconds: each step's reward is its cost over its duration (per 0.1 s, the
+      speed error averaged over the step), the target is held ``target_hold_s`` seconds and the
+      task ends the episode after ``episode_duration_s``. Before, each step counted once whatever
+      its length 1/f and the error was sampled at its end, so a policy gained by slowing its gait
+      where the error was large (the pretrained policy's +4.9 over the rule per episode was -0.014
+      per unit of time).
     """
 
     #: render_fps: one frame per env step in real time at the lowest frequency of the default range
@@ -216,6 +226,8 @@ class PiezoTailEnv(gym.Env):
         speed_weight: float = 4.0,
         body_drag_n: float = 0.3,
         body_time_constant_s: float = 1.0,
+        target_hold_s: tuple[float, float] = (0.5, 1.2),
+        episode_duration_s: float = 4.8,
         flow_speed_range: tuple[float, float] | None = None,
         harvest_reference_w: float = 1e-2,
         input_power_scale: float = 5.0,
@@ -246,6 +258,7 @@ class PiezoTailEnv(gym.Env):
                 sensor_load_range_w=sensor_load_range_w, flat_weight=flat_weight,
                 harvest_price_range=harvest_price_range, target_speed_range=target_speed_range,
                 speed_weight=speed_weight, body_drag_n=body_drag_n, body_time_constant_s=body_time_constant_s,
+                target_hold_s=target_hold_s, episode_duration_s=episode_duration_s,
             )  # fmt: skip
         #: the swimming speeds the task sets along an episode (m/s); None: the episode's throughout
         self._speed_bounds = self.task.flow_speed_bounds()
@@ -480,7 +493,7 @@ class PiezoTailEnv(gym.Env):
         obs = self._observation(stats)
         info = self._info(stats, terms)
         info["thrust_demand_n"] = demand_c * self.thrust_reference_n
-        return obs, float(reward), False, False, info
+        return obs, float(reward), False, self.task.truncated(), info
 
     # ------------------------------------------------------------------ physics loop
     def _apply_flow_speed(self) -> None:

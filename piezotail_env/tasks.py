@@ -29,10 +29,12 @@ __all__ = [
     "SegmentedLevel",
     "TagTask",
     "Task",
+    "TimedLevel",
     "ThrustTrackingTask",
     "TradeoffTask",
     "body_speed_after",
     "make_task",
+    "mean_speed_error",
     "register_task",
 ]
 
@@ -65,7 +67,9 @@ class Task:
         ``tradeoff`` (a factor on ``harvest_weight``). :param target_speed_range: (low, high) levels
         of ``cruise``'s target speed (m/s). :param speed_weight: weight of -|U - U_target| / U_ref.
     :param body_drag_n: the body's drag at U_ref (N). :param body_time_constant_s: the body's speed
-        time constant at U_ref, m U_ref / (2 D_ref) (s).
+        time constant at U_ref, m U_ref / (2 D_ref) (s). :param target_hold_s: (low, high) seconds
+        each of ``cruise``'s target speeds is held. :param episode_duration_s: swimming time after
+        which ``cruise`` ends its episode (s).
     Every task accepts every keyword (they are env keywords); each uses the ones it names.
     """
 
@@ -96,7 +100,11 @@ class Task:
         speed_weight: float = 4.0,
         body_drag_n: float = 0.3,
         body_time_constant_s: float = 1.0,
+        target_hold_s: tuple[float, float] = (0.5, 1.2),
+        episode_duration_s: float = 4.8,
     ) -> None:
+        self.target_hold_s = check_range("target_hold_s", target_hold_s, 0.01, 1e4, allow_equal=True)
+        self.episode_duration_s = check_real("episode_duration_s", episode_duration_s, 0.01, 1e5)
         self.target_speed_range = check_range("target_speed_range", target_speed_range, 0.05, 2.0)
         self.speed_weight = check_nonnegative("speed_weight", speed_weight)
         self.body_drag_n = check_real("body_drag_n", body_drag_n, 1e-4, 100.0)
@@ -151,6 +159,11 @@ class Task:
     def after_step(self, rng: np.random.Generator) -> None:
         """Advance the task's schedule by one env step."""
 
+    def truncated(self) -> bool:
+        """True when the task ends the episode after the step just taken (``cruise``: its swimming
+        time is up); False (default): the registration's step limit alone ends it."""
+        return False
+
     def reward(self, stats: dict[str, float], demand_c: float, scales: RewardScales) -> tuple[float, dict]:
         """(reward, its terms) of one step's statistics under the demand of that step. Called once
         per successful step; a task with a state of its own (the tag's energy store) advances it
@@ -186,6 +199,37 @@ class SegmentedLevel:
         if self._left <= 0:
             self.value = float(rng.uniform(*self.value_range))
             self._left = int(rng.integers(self.segment_steps[0], self.segment_steps[1] + 1))
+
+
+class TimedLevel:
+    """A level held for a time drawn uniformly from ``hold_s`` (s), then drawn again from
+    ``value_range``; the time is that of the steps taken, and a new level starts with the step after
+    the one in which the last one's time ran out (the target speed of ``cruise``).
+
+    :param value_range: (low, high) of the level.
+    :param hold_s: (low, high) seconds per level.
+    """
+
+    def __init__(self, value_range: tuple[float, float], hold_s: tuple[float, float]) -> None:
+        self.value_range = value_range
+        self.hold_s = hold_s
+        self.value = float(value_range[0])
+        self._left_s = 0.0
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Draw the first level of an episode."""
+        self._left_s = 0.0
+        self._draw(rng)
+
+    def advance(self, rng: np.random.Generator, duration_s: float) -> None:
+        """``duration_s`` (s) on: a new level when the current one's time is used up."""
+        self._left_s -= duration_s
+        self._draw(rng)
+
+    def _draw(self, rng: np.random.Generator) -> None:
+        if self._left_s <= 0.0:
+            self.value = float(rng.uniform(*self.value_range))
+            self._left_s = float(rng.uniform(*self.hold_s))
 
 
 class TradeoffTask(Task):
@@ -391,34 +435,81 @@ def body_speed_after(speed: float, thrust: float, duration: float, drag_factor: 
     return a * math.tan(psi) if psi > 0.0 else 0.0
 
 
+def mean_speed_error(speed: float, thrust: float, duration: float, drag_factor: float, mass: float,
+                     target: float, bounds: tuple[float, float], intervals: int = 8) -> float:  # fmt: skip
+    """(1/t) times the integral over t = ``duration`` (s) of |U(t) - ``target``| (m/s), U(t) the
+    body's speed from ``speed`` under the constant ``thrust`` (:func:`body_speed_after`, clipped to
+    ``bounds``). U(t) is monotone, so it crosses the target at most once: the crossing is found by
+    bisection and each side integrated by Simpson's rule on ``intervals`` intervals (the integrand
+    is smooth there). A zero ``duration`` gives |U(0) - target|."""
+
+    def error(t: float) -> float:
+        u = body_speed_after(speed, thrust, t, drag_factor, mass) if t > 0.0 else speed
+        return min(max(u, bounds[0]), bounds[1]) - target
+
+    def simpson(a: float, b: float) -> float:
+        h = (b - a) / intervals
+        total = abs(error(a)) + abs(error(b))
+        for i in range(1, intervals):
+            total += (4.0 if i % 2 else 2.0) * abs(error(a + i * h))
+        return total * h / 3.0
+
+    if duration <= 0.0:
+        return abs(error(0.0))
+    first, last = error(0.0), error(duration)
+    if first * last >= 0.0:
+        return simpson(0.0, duration) / duration
+    lo, hi = 0.0, duration
+    for _ in range(60):  # to the double's resolution of the step
+        mid = 0.5 * (lo + hi)
+        if (error(mid) > 0.0) == (first > 0.0):
+            lo = mid
+        else:
+            hi = mid
+    crossing = 0.5 * (lo + hi)
+    return (simpson(0.0, crossing) + simpson(crossing, duration)) / duration
+
+
 class CruiseTask(Task):
     """Hold a target swimming speed that changes along the episode, at the least net power: the
-    tail propels a body whose speed follows the cycle-averaged momentum balance.
+    tail propels a body whose speed follows the cycle-averaged momentum balance. The task is
+    defined in seconds, not steps: each step is one flapping cycle, whose length 1/f the policy
+    chooses.
 
     The body (mass m, drag D(U) = D_ref (U / U_ref)^2, U_ref the configuration's U_inf) moves by
     m dU/dt = T - D(U) with each step's mean thrust T held over the step
     (:func:`body_speed_after`, exact for a constant T), and the next step swims at the new speed:
     the solver's free stream changes between steps. The target speed takes levels drawn uniformly
-    from ``target_speed_range``, each held for a random number of steps in
-    ``demand_segment_steps``; it is observation 12 (U_target / U_ref - 1), the body's speed
-    observation 13. Reward ``-speed_weight |U - U_target| / U_ref - effort_weight (P_in - P_h) /
-    P_ref`` with U the speed at the step's end: the input power less the harvest is the net power
-    the tail costs. m = 2 D_ref tau / U_ref from the time constant tau = ``body_time_constant_s``
-    (the speed's relaxation time at U_ref). The speed is kept within :attr:`SPEED_BOUNDS` (m/s),
-    where the solvers' wake is sized; an episode starts at a speed drawn from the target range.
+    from ``target_speed_range``, each held for a time drawn uniformly from ``target_hold_s``; it is
+    observation 12 (U_target / U_ref - 1), the body's speed observation 13. The task ends the
+    episode (truncation) once ``episode_duration_s`` of swimming have passed. Each step's reward is
+    the cost over the step, per :attr:`REWARD_INTERVAL_S`:
+    ``-(dt / 0.1 s) (speed_weight e / U_ref + effort_weight (P_in - P_h) / P_ref)``, with e the
+    mean of |U(t) - U_target| over the step (:func:`mean_speed_error`, exact up to quadrature) and
+    dt the step's duration (its part before the episode's end): the input power less the harvest is
+    the net power the tail costs. The return is then the time integral of the cost, whatever the
+    gaits and the number of steps. m = 2 D_ref tau / U_ref from the time constant tau =
+    ``body_time_constant_s`` (the speed's relaxation time at U_ref). The speed is kept within
+    :attr:`SPEED_BOUNDS` (m/s), where the solvers' wake is sized; an episode starts at a speed drawn
+    from the target range.
 
     Defaults: D_ref = 0.3 N (about the tail's steady thrust at 7 deg, 13 Hz at U_ref), tau = 1 s (a 1.8
     kg body: a fish of about 45 cm behind a 9 cm tail), targets 0.22-0.42 m/s (drags of 0.13-0.49
-    N): every target is held by gaits inside the action range, the cheapest one moves with the
-    target (10.8 deg, 3 Hz at 0.22 m/s; 8 deg, 11-13 Hz at 0.38-0.42 m/s), and the speed carries a
-    gait's consequences over the next steps (docs/tasks.md).
+    N) held 0.5-1.2 s (6-16 cycles at 13 Hz), episodes of 4.8 s (63 steps at 13 Hz, within the
+    registration's 64): every target is held by gaits inside the action range, the cheapest one
+    moves with the target (10.8 deg, 3 Hz at 0.22 m/s; 8 deg, 11-13 Hz at 0.38-0.42 m/s), and the
+    speed carries a gait's consequences over the next steps (docs/tasks.md).
     """
 
     name = "cruise"
     description = "hold a changing target speed of a self-propelled body at the least net power"
-    role = "benchmark"
+    #: the rule holds each target at 13 Hz, within 2 % of the return of the steady optimum (the
+    #: cheapest gait at each target); SAC, TD3 and PPO policies on the rule tie it
+    role = "check"
     #: the body's speed is kept within these bounds (m/s): the solvers' wake buffer is sized for the lower
     SPEED_BOUNDS = (0.15, 0.6)
+    #: a step's reward is its cost per this time (s): a step of 1/13 Hz counts 0.77 of it
+    REWARD_INTERVAL_S = 0.1
 
     def __init__(self, **options: Any) -> None:
         super().__init__(**options)
@@ -428,17 +519,25 @@ class CruiseTask(Task):
                 f"target_speed_range must lie within {self.SPEED_BOUNDS} m/s for cruise, "
                 f"got {self.target_speed_range!r}"
             )
-        self._target = SegmentedLevel(self.target_speed_range, self.demand_segment_steps)
+        self._target = TimedLevel(self.target_speed_range, self.target_hold_s)
         self.speed_m_s = 0.5 * (lo + hi)
         self._step_target = self.speed_m_s
+        self.elapsed_s = 0.0
+        self._step_s = 0.0
 
     def reset(self, rng):
         self._target.reset(rng)
         self.speed_m_s = float(rng.uniform(*self.target_speed_range))
         self._step_target = self._target.value
+        self.elapsed_s = 0.0
+        self._step_s = 0.0
 
     def after_step(self, rng):
-        self._target.advance(rng)
+        self._target.advance(rng, self._step_s)
+        self._step_s = 0.0
+
+    def truncated(self):
+        return self.elapsed_s >= self.episode_duration_s
 
     @property
     def target_m_s(self) -> float:
@@ -459,20 +558,28 @@ class CruiseTask(Task):
         return self.target_m_s / OBSERVED_SPEED_SCALE_M_S - 1.0
 
     def info(self):
-        return {"speed_m_s": self.speed_m_s, "target_speed_m_s": self._step_target}
+        return {"speed_m_s": self.speed_m_s, "target_speed_m_s": self._step_target,
+                "elapsed_s": self.elapsed_s}  # fmt: skip
 
     def reward(self, stats, demand_c, scales):
         u_ref = scales.power_w / scales.thrust_n
-        k = self.body_drag_n / u_ref**2
+        k, m = self.body_drag_n / u_ref**2, self.body_mass_kg(u_ref)
         self._step_target = self.target_m_s
-        u = body_speed_after(
-            self.speed_m_s, stats["thrust_n"], stats["duration_s"], k, self.body_mass_kg(u_ref)
-        )
-        if math.isfinite(u):  # a non-finite thrust (never from a solver that checks its loads) keeps U
+        dt, thrust, u0 = float(stats["duration_s"]), float(stats["thrust_n"]), self.speed_m_s
+        counted = min(dt, max(self.episode_duration_s - self.elapsed_s, 0.0))
+        if math.isfinite(thrust):
+            error = mean_speed_error(u0, thrust, counted, k, m, self._step_target, self.SPEED_BOUNDS)
+            u = body_speed_after(u0, thrust, dt, k, m)
             self.speed_m_s = min(max(u, self.SPEED_BOUNDS[0]), self.SPEED_BOUNDS[1])
+        else:  # a non-finite thrust (never from a solver that checks its loads) keeps U
+            error = abs(u0 - self._step_target)
+        self.elapsed_s += dt
+        self._step_s = dt
+        weight = counted / self.REWARD_INTERVAL_S
         terms = {
-            "speed": -self.speed_weight * abs(self.speed_m_s - self._step_target) / u_ref,
+            "speed": -self.speed_weight * weight * error / u_ref,
             "net_power": -self.effort_weight
+            * weight
             * (stats["input_power_w"] - stats["harvested_power_w"])
             / scales.power_w,
         }
@@ -511,5 +618,5 @@ register_task(CruiseTask)
 TASKS: tuple[str, ...] = tuple(_TASKS)
 #: The tasks on which learned policies beat the hand-written rule (role "benchmark").
 BENCHMARK_TASKS: tuple[str, ...] = tuple(n for n, c in _TASKS.items() if c.role == "benchmark")
-#: The env's task when none is named: the first benchmark, a task on which learning beats the rule.
+#: The env's task when none is named: a benchmark, a task on which learning beats the rule.
 DEFAULT_TASK = "thrust_tracking"
