@@ -183,7 +183,7 @@ class SegmentedLevel:
         self.value_range = value_range
         self.segment_steps = segment_steps
         self.value = float(value_range[0])
-        self._left = 0
+        self._left: float = 0
 
     def reset(self, rng: np.random.Generator) -> None:
         """Draw the first level of an episode."""
@@ -192,16 +192,23 @@ class SegmentedLevel:
 
     def advance(self, rng: np.random.Generator) -> None:
         """One step on: a new level when the current one's steps are used up."""
-        self._left -= 1
+        self._used(rng, 1)
+
+    def _used(self, rng: np.random.Generator, amount: float) -> None:
+        self._left -= amount
         self._draw(rng)
+
+    def _hold(self, rng: np.random.Generator) -> float:
+        """How long the next level is held (steps)."""
+        return int(rng.integers(self.segment_steps[0], self.segment_steps[1] + 1))
 
     def _draw(self, rng: np.random.Generator) -> None:
         if self._left <= 0:
             self.value = float(rng.uniform(*self.value_range))
-            self._left = int(rng.integers(self.segment_steps[0], self.segment_steps[1] + 1))
+            self._left = self._hold(rng)
 
 
-class TimedLevel:
+class TimedLevel(SegmentedLevel):
     """A level held for a time drawn uniformly from ``hold_s`` (s), then drawn again from
     ``value_range``; the time is that of the steps taken, and a new level starts with the step after
     the one in which the last one's time ran out (the target speed of ``cruise``).
@@ -211,25 +218,15 @@ class TimedLevel:
     """
 
     def __init__(self, value_range: tuple[float, float], hold_s: tuple[float, float]) -> None:
-        self.value_range = value_range
+        super().__init__(value_range, (1, 1))
         self.hold_s = hold_s
-        self.value = float(value_range[0])
-        self._left_s = 0.0
 
-    def reset(self, rng: np.random.Generator) -> None:
-        """Draw the first level of an episode."""
-        self._left_s = 0.0
-        self._draw(rng)
-
-    def advance(self, rng: np.random.Generator, duration_s: float) -> None:
+    def advance(self, rng: np.random.Generator, duration_s: float = 0.0) -> None:
         """``duration_s`` (s) on: a new level when the current one's time is used up."""
-        self._left_s -= duration_s
-        self._draw(rng)
+        self._used(rng, duration_s)
 
-    def _draw(self, rng: np.random.Generator) -> None:
-        if self._left_s <= 0.0:
-            self.value = float(rng.uniform(*self.value_range))
-            self._left_s = float(rng.uniform(*self.hold_s))
+    def _hold(self, rng: np.random.Generator) -> float:
+        return float(rng.uniform(*self.hold_s))
 
 
 class TradeoffTask(Task):
