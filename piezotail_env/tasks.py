@@ -77,10 +77,11 @@ class Task:
     #: one line for ``--help`` texts and docs
     description: ClassVar[str] = ""
     #: what the task is for, one of :data:`TASK_ROLES`: "benchmark", a hand-written rule leaves room
-    #: that learned policies take (they beat the rule and the best constant, docs/results.md);
-    #: "check", the task's rule is (near-)optimal, measured against the optimal policy of its
-    #: quasi-steady surrogate (``benchmarks/task_headroom.py``), so a learner should reach the rule and
-    #: beat every constant command, and cannot beat the rule by a clear margin (docs/tasks.md)
+    #: that learned policies take (they beat the rule and the best constant by a clear margin,
+    #: docs/results.md); "check", learned policies reach the task's rule and do not beat it by a clear
+    #: margin, the rule being near-optimal where its surrogate's optimum is known
+    #: (``benchmarks/task_headroom.py``, ``benchmarks/cruise_landscape.py``): a learner should reach
+    #: the rule and beat every constant command (docs/tasks.md). No registered task is a benchmark.
     role: ClassVar[str] = ""
 
     def __init__(
@@ -291,7 +292,9 @@ class ThrustTrackingTask(Task):
 
     name = "thrust_tracking"
     description = "track a changing thrust demand while harvesting, at little input power"
-    role = "benchmark"
+    #: the steady map's amplitude for the observed demand scores 48.9; residual SAC on it gains
+    #: +0.2 and +0.8 (2 seeds), policies on integral control alone reach the map's level
+    role = "check"
 
     def reset(self, rng):
         self._level_steps = 0
@@ -613,7 +616,8 @@ register_task(CruiseTask)
 
 #: The registered task names, in registration order.
 TASKS: tuple[str, ...] = tuple(_TASKS)
-#: The tasks on which learned policies beat the hand-written rule (role "benchmark").
+#: The tasks on which learned policies beat the hand-written rule (role "benchmark"): none yet.
 BENCHMARK_TASKS: tuple[str, ...] = tuple(n for n, c in _TASKS.items() if c.role == "benchmark")
-#: The env's task when none is named: a benchmark, a task on which learning beats the rule.
+#: The env's task when none is named: following an observed thrust demand, the task whose rule
+#: needs the tail's steady map over the whole amplitude range (docs/tasks.md).
 DEFAULT_TASK = "thrust_tracking"

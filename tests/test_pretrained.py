@@ -78,10 +78,13 @@ def test_the_pretrained_policy_beats_the_best_constant_and_the_rule_on_a_benchma
         assert policy.mean() >= rule.mean() - 0.02 * abs(rule.mean())
 
 
-def test_every_benchmark_task_has_a_pretrained_policy():
-    from piezotail_env.tasks import BENCHMARK_TASKS
+def test_every_task_has_a_pretrained_policy_with_its_baselines():
+    from piezotail_env.tasks import TASKS as REGISTERED
 
-    assert BENCHMARK_TASKS and set(BENCHMARK_TASKS) <= set(TASKS)
+    assert set(TASKS) == set(REGISTERED)
+    for task in TASKS:
+        for name in ("rule_evaluation.json", "constant_evaluation.json"):
+            assert (PRETRAINED / task / name).exists(), (task, name)
 
 
 @pytest.mark.slow

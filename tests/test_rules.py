@@ -5,7 +5,15 @@ import numpy as np
 import pytest
 
 import piezotail_env.tasks
-from agents.rules import RULES, PriceRule, TagRule, TrackingRule, rule_for
+from agents.rules import (
+    RULES,
+    THRUST_13HZ_N,
+    PriceRule,
+    TagRule,
+    TrackingRule,
+    amplitude_for_thrust,
+    rule_for,
+)
 
 SMALL = {"config": {"n_chordwise": 4, "n_spanwise": 4, "n_elements": 4}, "steps_per_cycle": 16,
          "spin_up_cycles": 0.5}  # fmt: skip
@@ -17,21 +25,38 @@ def _obs(thrust_c=0.0, task_obs=0.0):
     return obs
 
 
-def test_the_tracking_rule_integrates_the_thrust_error_at_13_hz_and_r_opt():
+def test_the_tracking_rule_commands_the_steady_maps_amplitude_for_the_demand_at_13_hz_and_r_opt():
     env = gym.make("PiezoTail-v0", task="thrust_tracking", **SMALL)
     base = env.unwrapped
     rule = TrackingRule(env)
-    amp0 = rule.amplitude_deg
+    for demand_c, observed in ((0.5, 0.2), (0.5, 0.9), (0.1, 0.1)):  # the observed thrust does not matter
+        amp, f, r = base.action_to_command(rule.predict(_obs(thrust_c=observed, task_obs=demand_c)))
+        assert amp == pytest.approx(amplitude_for_thrust(demand_c * base.thrust_reference_n), rel=1e-5)
+        assert f == pytest.approx(13.0, rel=1e-5)
+        assert r == pytest.approx(base.base_config.optimal_resistance_ohm(13.0), rel=1e-4)
+    # the map inverts the thrust table it states, and holds at its ends
+    for amp, thrust in THRUST_13HZ_N:
+        assert amplitude_for_thrust(thrust) == pytest.approx(amp, rel=1e-12)
+    assert amplitude_for_thrust(10.0) == THRUST_13HZ_N[-1][0]
+
+
+def test_the_tracking_rule_with_a_gain_integrates_the_thrust_error():
+    env = gym.make("PiezoTail-v0", task="thrust_tracking", **SMALL)
+    base = env.unwrapped
+    rule = TrackingRule(env, gain_deg=8.0, feedforward=False)  # integral control alone
+    amp0 = 0.5 * sum(base.amplitude_range_deg)
     a = rule.predict(_obs(thrust_c=0.2, task_obs=0.5))  # 0.3 too little thrust: + 2.4 deg
-    amp, f, r = base.action_to_command(a)
-    assert amp == pytest.approx(amp0 + 8.0 * 0.3, rel=1e-5)
-    assert f == pytest.approx(13.0, rel=1e-5)
-    assert r == pytest.approx(base.base_config.optimal_resistance_ohm(13.0), rel=1e-4)
+    assert base.action_to_command(a)[0] == pytest.approx(amp0 + 8.0 * 0.3, rel=1e-5)
     for _ in range(50):  # far too much thrust: held at the range's bottom
         a = rule.predict(_obs(thrust_c=5.0, task_obs=0.1))
     assert base.action_to_command(a)[0] == pytest.approx(base.amplitude_range_deg[0], rel=1e-5)
     rule.reset(1)
-    assert rule.amplitude_deg == amp0
+    first = base.action_to_command(rule.predict(_obs(thrust_c=0.5, task_obs=0.5)))[0]
+    assert first == pytest.approx(amp0, rel=1e-5)
+    with_map = TrackingRule(env, gain_deg=8.0)  # the map plus the integral
+    ff = amplitude_for_thrust(0.5 * base.thrust_reference_n)
+    a = with_map.predict(_obs(thrust_c=0.2, task_obs=0.5))
+    assert base.action_to_command(a)[0] == pytest.approx(ff + 8.0 * 0.3, rel=1e-5)
 
 
 def test_the_tag_rule_swims_efficiently_when_full_and_harvests_harder_as_the_store_empties():

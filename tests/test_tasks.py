@@ -146,11 +146,12 @@ def test_a_bad_price_range_names_the_parameter(bad):
         gym.make("PiezoTail-v0", harvest_price_range=bad)
 
 
-def test_every_task_has_a_role_and_the_env_default_is_a_benchmark():
+def test_every_task_has_a_role_and_the_env_default_is_thrust_tracking():
     from piezotail_env.tasks import BENCHMARK_TASKS, DEFAULT_TASK, TASK_ROLES, TASKS
 
     assert all(make_task(name).role in TASK_ROLES for name in TASKS)
-    assert DEFAULT_TASK in BENCHMARK_TASKS
+    assert set(BENCHMARK_TASKS) == {n for n in TASKS if make_task(n).role == "benchmark"}
+    assert DEFAULT_TASK == "thrust_tracking"
     env = gym.make("PiezoTail-v0", fidelity="fast")
     try:
         assert env.unwrapped.task.name == DEFAULT_TASK
