@@ -165,7 +165,7 @@ class CruiseRule:
     error (``cruise``).
 
     At 13 Hz and R = R_opt(f), the amplitude whose steady thrust at U_ref equals the drag at the
-    target speed, D_ref (U_target / U_ref)^2 (interpolated in :attr:`THRUST_13HZ_N`, the accurate
+    target speed, D_ref (U_target / U_ref)^2 (interpolated in :data:`THRUST_13HZ_N`, the accurate
     fidelity's steady thrust at 13 Hz and 0.33 m/s, docs/tasks.md), plus ``gain_deg`` degrees per
     unit of (U_target - U) / U_ref, within the env's range. Observations 12 (the target) and 13 (the
     body's speed). The thrust at 13 Hz rises by ~0.075 N per degree near 8 deg, so the default 30
@@ -175,9 +175,6 @@ class CruiseRule:
 
     :param env: the PiezoTail-v0 env (wrapped or not) whose action map and task the rule uses.
     """
-
-    #: the steady thrust at 13 Hz of the feedforward (:data:`THRUST_13HZ_N`)
-    THRUST_13HZ_N = THRUST_13HZ_N
 
     def __init__(self, env, gain_deg: float = 30.0, frequency_hz: float = 13.0) -> None:
         self.env = env.unwrapped

@@ -65,7 +65,7 @@ from agents.envs import DEFAULT_ENV_ID, MAX_FRAME_STACK
 from agents.hyperparams import check_rollout, hyperparams_for, split_hyperparams
 from agents.residual import ResidualScale, check_residual_scale, parse_residual_scale
 from agents.rules import RULES
-from piezotail_env.tasks import DEFAULT_TASK, TASKS, make_task
+from piezotail_env.tasks import DEFAULT_TASK, TASKS, task_class
 
 __all__ = ["TrainSettings", "build_parser", "main", "preflight", "resolve_settings", "train"]
 
@@ -115,6 +115,13 @@ class TrainSettings:
     #: warnings about the settings, printed once :func:`preflight` has accepted them
     notes: list[str] = field(default_factory=list)
 
+    def env_args(self) -> dict[str, Any]:
+        """The :func:`agents.envs.make_env` / ``make_vec_env`` arguments of the run's env (the
+        agent's view: its residual scale and frame stack)."""
+        return {"env_id": self.env_id, "task": self.task, "env_kwargs": self.env_kwargs,
+                "max_episode_steps": self.max_episode_steps, "residual_scale": self.residual_scale,
+                "frame_stack": self.frame_stack}  # fmt: skip
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``train.py`` (every flag documented in its help)."""
@@ -136,7 +143,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=TASKS,
         default=None,
         help=f"environment task and hyperparameter set (default: {DEFAULT_TASK}; on --resume: the run's): "
-        + "; ".join(f"{n}, a {make_task(n).role}: {make_task(n).description}" for n in TASKS)
+        + "; ".join(f"{n}, a {task_class(n).role}: {task_class(n).description}" for n in TASKS)
         + " (a benchmark: learned policies beat its rule; a check: its rule is near-optimal, docs/tasks.md)",
     )
     p.add_argument(
@@ -474,8 +481,7 @@ def preflight(s: TrainSettings) -> None:  # noqa: C901 - one check per setting, 
     except (RuntimeError, TypeError, ValueError):
         raise ValueError(f"--device must be cpu, cuda, cuda:N, mps or auto, got {s.device!r}") from None
     try:
-        env = make_env(s.env_id, s.task, s.env_kwargs, s.max_episode_steps, residual_scale=s.residual_scale,
-                       frame_stack=s.frame_stack)  # fmt: skip
+        env = make_env(**s.env_args())
     except ValueError as exc:
         option = "--env-id" if str(exc).startswith("unknown env id") else "--env-kwargs"
         raise ValueError(f"{option}: {exc}") from None
@@ -622,9 +628,7 @@ def train(s: TrainSettings, callbacks: Sequence[Any] = ()) -> int:  # noqa: C901
     log_dir = s.out / "logs" / f"run_{session:03d}"
     _, _, norm_kwargs = split_hyperparams(s.hyperparams)
     off_policy = s.algo in OFF_POLICY
-    env_args = {"env_id": s.env_id, "task": s.task, "env_kwargs": s.env_kwargs,
-                "max_episode_steps": s.max_episode_steps, "residual_scale": s.residual_scale,
-                "frame_stack": s.frame_stack}  # fmt: skip
+    env_args = s.env_args()
     venv = eval_venv = None
     try:
         venv = make_vec_env(s.n_envs, s.seed, vec_env=s.vec_env, monitor_dir=str(log_dir / "monitor"),

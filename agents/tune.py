@@ -50,6 +50,7 @@ from typing import Any
 from stable_baselines3.common.callbacks import BaseCallback
 
 from agents import stopping
+from agents.algorithms import ALGORITHMS
 from agents.cli_utils import (
     OneLineArgumentParser,
     check_output_dir,
@@ -538,9 +539,7 @@ def _eval_env_factory(settings) -> Callable[[], Any]:
     from agents.hyperparams import split_hyperparams
 
     _, _, norm = split_hyperparams(settings.hyperparams)
-    env_args = {"env_id": settings.env_id, "task": settings.task, "env_kwargs": settings.env_kwargs,
-                "max_episode_steps": settings.max_episode_steps, "residual_scale": settings.residual_scale,
-                "frame_stack": settings.frame_stack}  # fmt: skip
+    env_args = settings.env_args()
 
     def make() -> Any:
         venv = make_vec_env(1, settings.seed + 10_000, vec_env="dummy", **env_args)
@@ -662,7 +661,7 @@ def _common_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--task", choices=TASKS, default=DEFAULT_TASK, help=f"env task (default {DEFAULT_TASK})")
     p.add_argument(
         "--algo",
-        choices=tuple(SEARCH_SPACES),
+        choices=tuple(ALGORITHMS),
         default="ppo",
         help="SB3 algorithm of every trial (default ppo); a search draws from its own space (below)",
     )

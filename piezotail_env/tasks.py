@@ -36,6 +36,7 @@ __all__ = [
     "make_task",
     "mean_speed_error",
     "register_task",
+    "task_class",
 ]
 
 
@@ -172,7 +173,34 @@ class Task:
         raise NotImplementedError
 
 
-class SegmentedLevel:
+class _HeldLevel:
+    """A level drawn uniformly from ``value_range`` and held for a while (:meth:`_hold`), then drawn
+    again; the schedules of the tasks."""
+
+    def __init__(self, value_range: tuple[float, float]) -> None:
+        self.value_range = value_range
+        self.value = float(value_range[0])
+        self._left: float = 0.0
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Draw the first level of an episode."""
+        self._left = 0.0
+        self._draw(rng)
+
+    def _used(self, rng: np.random.Generator, amount: float) -> None:
+        self._left -= amount
+        self._draw(rng)
+
+    def _hold(self, rng: np.random.Generator) -> float:
+        raise NotImplementedError
+
+    def _draw(self, rng: np.random.Generator) -> None:
+        if self._left <= 0:
+            self.value = float(rng.uniform(*self.value_range))
+            self._left = self._hold(rng)
+
+
+class SegmentedLevel(_HeldLevel):
     """A level drawn uniformly from ``value_range`` and held for a number of steps drawn uniformly
     from ``segment_steps`` (inclusive), then drawn again: the price of ``tradeoff``, the tag's load.
 
@@ -181,35 +209,18 @@ class SegmentedLevel:
     """
 
     def __init__(self, value_range: tuple[float, float], segment_steps: tuple[int, int]) -> None:
-        self.value_range = value_range
+        super().__init__(value_range)
         self.segment_steps = segment_steps
-        self.value = float(value_range[0])
-        self._left: float = 0
-
-    def reset(self, rng: np.random.Generator) -> None:
-        """Draw the first level of an episode."""
-        self._left = 0
-        self._draw(rng)
 
     def advance(self, rng: np.random.Generator) -> None:
         """One step on: a new level when the current one's steps are used up."""
         self._used(rng, 1)
 
-    def _used(self, rng: np.random.Generator, amount: float) -> None:
-        self._left -= amount
-        self._draw(rng)
-
     def _hold(self, rng: np.random.Generator) -> float:
-        """How long the next level is held (steps)."""
         return int(rng.integers(self.segment_steps[0], self.segment_steps[1] + 1))
 
-    def _draw(self, rng: np.random.Generator) -> None:
-        if self._left <= 0:
-            self.value = float(rng.uniform(*self.value_range))
-            self._left = self._hold(rng)
 
-
-class TimedLevel(SegmentedLevel):
+class TimedLevel(_HeldLevel):
     """A level held for a time drawn uniformly from ``hold_s`` (s), then drawn again from
     ``value_range``; the time is that of the steps taken, and a new level starts with the step after
     the one in which the last one's time ran out (the target speed of ``cruise``).
@@ -219,10 +230,10 @@ class TimedLevel(SegmentedLevel):
     """
 
     def __init__(self, value_range: tuple[float, float], hold_s: tuple[float, float]) -> None:
-        super().__init__(value_range, (1, 1))
+        super().__init__(value_range)
         self.hold_s = hold_s
 
-    def advance(self, rng: np.random.Generator, duration_s: float = 0.0) -> None:
+    def advance(self, rng: np.random.Generator, duration_s: float) -> None:
         """``duration_s`` (s) on: a new level when the current one's time is used up."""
         self._used(rng, duration_s)
 
@@ -602,11 +613,17 @@ def register_task(cls: type[Task]) -> type[Task]:
     return cls
 
 
-def make_task(name: str, **options: Any) -> Task:
-    """The task called ``name`` with the given weights and schedule options."""
+def task_class(name: str) -> type[Task]:
+    """The registered :class:`Task` subclass called ``name`` (its role and description without
+    building it)."""
     if name not in _TASKS:
         raise ValueError(f"task must be one of {tuple(_TASKS)}, got {name!r}")
-    return _TASKS[name](**options)
+    return _TASKS[name]
+
+
+def make_task(name: str, **options: Any) -> Task:
+    """The task called ``name`` with the given weights and schedule options."""
+    return task_class(name)(**options)
 
 
 register_task(TradeoffTask)
@@ -617,7 +634,7 @@ register_task(CruiseTask)
 #: The registered task names, in registration order.
 TASKS: tuple[str, ...] = tuple(_TASKS)
 #: The tasks on which learned policies beat the hand-written rule (role "benchmark"): none yet.
-BENCHMARK_TASKS: tuple[str, ...] = tuple(n for n, c in _TASKS.items() if c.role == "benchmark")
+BENCHMARK_TASKS: tuple[str, ...] = tuple(n for n in TASKS if task_class(n).role == "benchmark")
 #: The env's task when none is named: following an observed thrust demand, the task whose rule
 #: needs the tail's steady map over the whole amplitude range (docs/tasks.md).
 DEFAULT_TASK = "thrust_tracking"

@@ -7,7 +7,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import piezotail_env  # noqa: F401  (registers PiezoTail-v0)
-from agents.rules import CruiseRule
+from agents.rules import THRUST_13HZ_N, CruiseRule
 from piezotail_env.tasks import CruiseTask, RewardScales, body_speed_after, make_task, mean_speed_error
 
 U_REF = 0.33
@@ -206,6 +206,6 @@ def test_the_rule_holds_the_target_speed():
             errors.append(abs(info["speed_m_s"] / info["target_speed_m_s"] - 1.0))
     assert errors and max(errors) < 0.04
     # the feedforward inverts the thrust table it states
-    for amp, thrust in CruiseRule.THRUST_13HZ_N:
+    for amp, thrust in THRUST_13HZ_N:
         u = U_REF * np.sqrt(thrust / env.unwrapped.task.body_drag_n)
         assert rule.feedforward_deg(u) == pytest.approx(amp, rel=1e-9)

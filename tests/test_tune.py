@@ -144,8 +144,10 @@ def test_check_space_refuses_a_malformed_space(space, words):
 
 @pytest.mark.parametrize("algo", ["ppo", "sac", "td3"])
 def test_each_search_space_is_valid_and_holds_the_defaults_of_every_task(algo):
+    from agents.algorithms import ALGORITHMS
     from agents.hyperparams import HYPERPARAMS
 
+    assert set(tune.SEARCH_SPACES) == set(ALGORITHMS)  # every algorithm of --algo has a space
     space = tune.SEARCH_SPACES[algo]
     tune.check_space(space)
     for task, defaults in HYPERPARAMS[algo].items():
