@@ -81,7 +81,8 @@ class Task:
     #: that learned policies take (they beat the rule and the best constant by a clear margin,
     #: docs/results.md); "check", learned policies reach the task's rule and do not beat it by a clear
     #: margin, the rule being near-optimal where its surrogate's optimum is known
-    #: (``benchmarks/task_headroom.py``, ``benchmarks/cruise_landscape.py``): a learner should reach
+    #: (``benchmarks/task_headroom.py``, ``benchmarks/cruise_landscape.py``; modulating the gait cycle
+    #: by cycle stays on the steady envelope, ``benchmarks/gait_modulation.py``): a learner should reach
     #: the rule and beat every constant command (docs/tasks.md). No registered task is a benchmark.
     role: ClassVar[str] = ""
 
