@@ -3,10 +3,12 @@ best constant command (same :class:`~agents.rollout.Policy` protocol as the trai
 
 Each rule reads only what the agent observes and states its physics in its docstring; the numbers
 it uses come from the accurate fidelity's steady landscape (docs/tasks.md,
-``benchmarks/tag_landscape.py``), not from tuning on episodes.
+``benchmarks/tag_landscape.py``), not from tuning on the evaluation episodes (the tracking rule's lead,
+the one setting chosen on episodes, comes from a sweep on others).
 
 * :class:`PriceRule` (``tradeoff``): a gait chosen by the observed harvest price.
-* :class:`TrackingRule` (``thrust_tracking``): the steady map's amplitude for the observed demand.
+* :class:`TrackingRule` (``thrust_tracking``): the steady map's amplitude for the observed demand, led
+  through the env's transition to it.
 * :class:`TagRule` (``tag``): a gait chosen by the state of charge.
 * :class:`CruiseRule` (``cruise``): feedforward of the drag at the target speed plus proportional
   feedback on the speed error.
@@ -19,8 +21,8 @@ import numpy as np
 
 from piezotail_env.tasks import OBSERVED_SPEED_SCALE_M_S
 
-__all__ = ["RULES", "THRUST_13HZ_N", "CruiseRule", "PriceRule", "TagRule", "TrackingRule",
-           "amplitude_for_thrust", "rule_for", "tag_gait"]  # fmt: skip
+__all__ = ["RULES", "THRUST_13HZ_1DEG_N", "THRUST_13HZ_N", "CruiseRule", "PriceRule", "TagRule",
+           "TrackingRule", "amplitude_for_thrust", "rule_for", "tag_gait"]  # fmt: skip
 
 #: Observation indices the rules read (the env docstring's table).
 _OBS_THRUST = 5
@@ -60,44 +62,69 @@ class PriceRule:
         return self.env.command_to_action(amp, f, self.env.base_config.optimal_resistance_ohm(f))
 
 
-#: (theta_0 in deg, steady thrust in N) at 13 Hz, U = 0.33 m/s, R_opt: the accurate fidelity's
-#: landscape (benchmarks/cruise_landscape.py), the feedforward map of the tracking and cruise rules
+#: (theta_0 in deg, steady thrust in N) at 13 Hz, U = 0.33 m/s, R_opt, 2 deg apart: the accurate
+#: fidelity's landscape (benchmarks/cruise_landscape.py), the feedforward map of the cruise rule
 THRUST_13HZ_N = ((2.0, 0.030), (4.0, 0.113), (6.0, 0.235), (8.0, 0.385), (10.0, 0.556), (12.0, 0.746))
+#: the same map 1 deg apart, the tracking rule's: the env's steady gaits at 13 Hz and R_opt on the
+#: accurate fidelity, the last 2 of 8 cycles (benchmarks/gait_modulation.py,
+#: docs/data/gait_modulation.csv). The thrust is convex in the amplitude, so reading a coarser table
+#: backwards by linear interpolation asks for too little amplitude between its points (up to 0.2 deg
+#: with the 2 deg table, a thrust error of up to 3 %).
+THRUST_13HZ_1DEG_N = ((2.0, 0.0298), (3.0, 0.0656), (4.0, 0.1130), (5.0, 0.1701), (6.0, 0.2353),
+                      (7.0, 0.3072), (8.0, 0.3850), (9.0, 0.4681), (10.0, 0.5561), (11.0, 0.6484),
+                      (12.0, 0.7452))  # fmt: skip
 
 
-def amplitude_for_thrust(thrust_n: float) -> float:
+def amplitude_for_thrust(thrust_n: float, table=THRUST_13HZ_N) -> float:
     """The amplitude (deg) whose steady thrust at 13 Hz, R_opt and 0.33 m/s is ``thrust_n``
-    (:data:`THRUST_13HZ_N`, interpolated linearly; held at the table's ends)."""
-    amp, thrust = (np.array(c) for c in zip(*THRUST_13HZ_N, strict=True))
+    (``table``, :data:`THRUST_13HZ_N` by default, interpolated linearly; held at the table's ends)."""
+    amp, thrust = (np.array(c) for c in zip(*table, strict=True))
     return float(np.interp(thrust_n, thrust, amp))
 
 
 class TrackingRule:
-    """The steady map's amplitude for the observed demand, plus optional integral control of the
-    thrust (``thrust_tracking``).
+    """The steady map's amplitude for the observed demand, led through the transition to it, plus
+    optional integral control of the thrust (``thrust_tracking``).
 
     At ``frequency_hz`` (13 Hz: the harvest grows with the frequency, and the thrust there rises
     monotonically with the amplitude, 0.03 N at 2 deg to 0.75 N at 12 deg) and R = R_opt(f), the
-    amplitude is the one whose steady thrust is the demand (:func:`amplitude_for_thrust`, the
-    feedforward) plus ``gain_deg`` degrees times the running sum of the thrust-coefficient error
-    C_T,demand - C_T,observed (held so that the amplitude stays within the env's range).
-    Observations 5 (the last step's thrust / T_ref) and 12 (the demand / T_ref). The default gain
-    is 0, the map alone: on the ten evaluation episodes it scores 48.92, where integral gains of 1,
-    2, 4 and 8 deg per unit add hunting after each change of the demand (46.26, 45.62, 45.58,
-    39.53), and integral control alone (no feedforward, gain 8 from the middle of the range, the
-    task's earlier rule) 42.54 (docs/tasks.md).
+    target amplitude is the one whose steady thrust is the demand (:func:`amplitude_for_thrust` on
+    ``table``, the feedforward) plus ``gain_deg`` degrees times the running sum of the
+    thrust-coefficient error C_T,demand - C_T,observed (held so that the amplitude stays within the
+    env's range). The env moves the amplitude to a new command over the first half of the step's
+    cycle (``transition_cycles``), so a step after a change of the command swims partly at the old
+    amplitude; the rule commands ``lead`` times the change beyond the target,
+    theta_cmd = theta_target + lead (theta_target - theta_previous), theta_previous the last command
+    (observation 0). Observations 0, 5 (the last step's thrust / T_ref) and 12 (the demand / T_ref).
+
+    Defaults: the 1 deg table, ``lead`` 0.65 and no integral. ``lead`` from a sweep on episodes
+    2000-2009 (not the evaluation's): 0, 0.2, 0.35, 0.5, 0.65, 0.8, 1.0 score 50.79, 51.76, 52.33,
+    52.64, 52.75, 52.52 and 48.15 (1.0 rings), the 2 deg table without lead 49.49. On the ten
+    evaluation episodes (seeds 1000-1009) the rule scores 51.95 (docs/tasks.md); the 2 deg map alone,
+    ``TrackingRule(env, lead=0, table=THRUST_13HZ_N)``, 48.92, and integral control alone (no
+    feedforward, gain 8 from the middle of the range) 42.54: these were the task's earlier rules.
 
     :param env: the PiezoTail-v0 env (wrapped or not) whose action map the rule uses.
     :param gain_deg: integral gain (deg per unit of thrust-coefficient error), >= 0.
     :param feedforward: False for integral control alone, from the middle of the amplitude range.
+    :param lead: the fraction of each change of the target commanded beyond it, in [0, 2].
+    :param table: the (deg, N) thrust map at ``frequency_hz`` the feedforward reads backwards.
     """
 
-    def __init__(self, env, gain_deg: float = 0.0, frequency_hz: float = 13.0,
-                 feedforward: bool = True) -> None:  # fmt: skip
+    def __init__(self, env, gain_deg: float = 0.0, frequency_hz: float = 13.0, feedforward: bool = True,
+                 lead: float = 0.65, table=THRUST_13HZ_1DEG_N) -> None:  # fmt: skip
+        if not 0.0 <= float(gain_deg) <= 1e3:
+            raise ValueError(
+                f"gain_deg must be in [0, 1000] (deg per unit thrust coefficient), got {gain_deg!r}"
+            )
+        if not 0.0 <= float(lead) <= 2.0:
+            raise ValueError(f"lead must be in [0, 2] (a fraction of the change of the target), got {lead!r}")
         self.env = env.unwrapped
         self.gain_deg = float(gain_deg)
         self.frequency_hz = float(frequency_hz)
         self.feedforward = bool(feedforward)
+        self.lead = float(lead)
+        self.table = tuple(table)
         self.integral_deg = 0.0
         self.reset(0)
 
@@ -110,10 +137,16 @@ class TrackingRule:
         """The action for the next step (float32)."""
         lo, hi = self.env.amplitude_range_deg
         demand = float(obs[_OBS_TASK])
-        ff = amplitude_for_thrust(demand * self.env.thrust_reference_n) if self.feedforward else 0.0
+        ff = (
+            amplitude_for_thrust(demand * self.env.thrust_reference_n, self.table)
+            if self.feedforward
+            else 0.0
+        )
         error = demand - float(obs[_OBS_THRUST])
         self.integral_deg = min(hi - ff, max(lo - ff, self.integral_deg + self.gain_deg * error))
-        amp = min(hi, max(lo, ff + self.integral_deg))
+        target = min(hi, max(lo, ff + self.integral_deg))
+        previous = self.env.action_to_command(np.asarray(obs[:3]))[0]
+        amp = min(hi, max(lo, target + self.lead * (target - previous)))
         r_opt = self.env.base_config.optimal_resistance_ohm(self.frequency_hz)
         return self.env.command_to_action(amp, self.frequency_hz, r_opt)
 

@@ -304,8 +304,8 @@ class ThrustTrackingTask(Task):
 
     name = "thrust_tracking"
     description = "track a changing thrust demand while harvesting, at little input power"
-    #: the steady map's amplitude for the observed demand scores 48.9; residual SAC on it gains
-    #: +0.2 and +0.8 (2 seeds), policies on integral control alone reach the map's level
+    #: the steady map's amplitude for the observed demand, led through the transition, scores 52.0;
+    #: residual SAC, TD3 and PPO on it stay below it (-0.07 at best over 9 runs)
     role = "check"
 
     def reset(self, rng):

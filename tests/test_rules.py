@@ -7,6 +7,7 @@ import pytest
 import piezotail_env.tasks
 from agents.rules import (
     RULES,
+    THRUST_13HZ_1DEG_N,
     THRUST_13HZ_N,
     PriceRule,
     TagRule,
@@ -30,20 +31,60 @@ def test_the_tracking_rule_commands_the_steady_maps_amplitude_for_the_demand_at_
     base = env.unwrapped
     rule = TrackingRule(env)
     for demand_c, observed in ((0.5, 0.2), (0.5, 0.9), (0.1, 0.1)):  # the observed thrust does not matter
-        amp, f, r = base.action_to_command(rule.predict(_obs(thrust_c=observed, task_obs=demand_c)))
-        assert amp == pytest.approx(amplitude_for_thrust(demand_c * base.thrust_reference_n), rel=1e-5)
+        target = amplitude_for_thrust(demand_c * base.thrust_reference_n, THRUST_13HZ_1DEG_N)
+        obs = _obs(thrust_c=observed, task_obs=demand_c)
+        obs[:3] = base.command_to_action(target, 13.0, 1e4)  # already there: no lead
+        amp, f, r = base.action_to_command(rule.predict(obs))
+        assert amp == pytest.approx(target, rel=1e-5)
         assert f == pytest.approx(13.0, rel=1e-5)
         assert r == pytest.approx(base.base_config.optimal_resistance_ohm(13.0), rel=1e-4)
-    # the map inverts the thrust table it states, and holds at its ends
+    # the map inverts the thrust tables it states, and holds at their ends
+    for table in (THRUST_13HZ_N, THRUST_13HZ_1DEG_N):
+        for amp, thrust in table:
+            assert amplitude_for_thrust(thrust, table) == pytest.approx(amp, rel=1e-12)
+        assert amplitude_for_thrust(10.0, table) == table[-1][0]
+    # the 1 deg table is the 2 deg one, refined: the same thrust at the even amplitudes to 1 %
+    fine = dict(THRUST_13HZ_1DEG_N)
     for amp, thrust in THRUST_13HZ_N:
-        assert amplitude_for_thrust(thrust) == pytest.approx(amp, rel=1e-12)
-    assert amplitude_for_thrust(10.0) == THRUST_13HZ_N[-1][0]
+        assert fine[amp] == pytest.approx(thrust, rel=0.01)
+
+
+def test_the_tracking_rule_leads_the_transition_to_a_new_target_by_its_gain():
+    env = gym.make("PiezoTail-v0", task="thrust_tracking", **SMALL)
+    base = env.unwrapped
+    target = amplitude_for_thrust(0.5 * base.thrust_reference_n, THRUST_13HZ_1DEG_N)
+    for lead, previous in ((0.65, 4.0), (0.65, 9.0), (0.3, 6.0), (0.0, 3.0)):
+        obs = _obs(task_obs=0.5)
+        obs[:3] = base.command_to_action(previous, 13.0, 1e4)
+        amp = base.action_to_command(TrackingRule(env, lead=lead).predict(obs))[0]
+        assert amp == pytest.approx(target + lead * (target - previous), rel=1e-5)
+    obs = _obs(task_obs=2.0)  # a demand beyond the table, from the bottom of the range: held at 12 deg
+    obs[:3] = base.command_to_action(2.0, 13.0, 1e4)
+    assert base.action_to_command(TrackingRule(env).predict(obs))[0] == pytest.approx(12.0, rel=1e-5)
+    with pytest.raises(ValueError, match="lead"):
+        TrackingRule(env, lead=-0.1)
+    with pytest.raises(ValueError, match="gain_deg"):
+        TrackingRule(env, gain_deg=-1.0)
+
+
+def test_the_tracking_rules_table_is_the_envs_steady_thrust_at_13_hz():
+    # the table's source: the default env's steady cycles at 13 Hz and R_opt (the last 2 of 8 averaged)
+    env = gym.make("PiezoTail-v0", task="thrust_tracking").unwrapped
+    table = dict(THRUST_13HZ_1DEG_N)
+    for amp in (5.0, 9.0):
+        env.reset(seed=0)
+        r_opt = env.base_config.optimal_resistance_ohm(13.0)
+        thrust = []
+        for _ in range(8):
+            env.step(env.command_to_action(amp, 13.0, r_opt))
+            thrust.append(env.last_statistics["thrust_n"])
+        assert np.mean(thrust[-2:]) == pytest.approx(table[amp], rel=2e-3)
 
 
 def test_the_tracking_rule_with_a_gain_integrates_the_thrust_error():
     env = gym.make("PiezoTail-v0", task="thrust_tracking", **SMALL)
     base = env.unwrapped
-    rule = TrackingRule(env, gain_deg=8.0, feedforward=False)  # integral control alone
+    rule = TrackingRule(env, gain_deg=8.0, feedforward=False, lead=0.0)  # integral control alone
     amp0 = 0.5 * sum(base.amplitude_range_deg)
     a = rule.predict(_obs(thrust_c=0.2, task_obs=0.5))  # 0.3 too little thrust: + 2.4 deg
     assert base.action_to_command(a)[0] == pytest.approx(amp0 + 8.0 * 0.3, rel=1e-5)
@@ -53,8 +94,8 @@ def test_the_tracking_rule_with_a_gain_integrates_the_thrust_error():
     rule.reset(1)
     first = base.action_to_command(rule.predict(_obs(thrust_c=0.5, task_obs=0.5)))[0]
     assert first == pytest.approx(amp0, rel=1e-5)
-    with_map = TrackingRule(env, gain_deg=8.0)  # the map plus the integral
-    ff = amplitude_for_thrust(0.5 * base.thrust_reference_n)
+    with_map = TrackingRule(env, gain_deg=8.0, lead=0.0)  # the map plus the integral
+    ff = amplitude_for_thrust(0.5 * base.thrust_reference_n, THRUST_13HZ_1DEG_N)
     a = with_map.predict(_obs(thrust_c=0.2, task_obs=0.5))
     assert base.action_to_command(a)[0] == pytest.approx(ff + 8.0 * 0.3, rel=1e-5)
 
