@@ -84,7 +84,7 @@ def rule_validation_return(cfg: dict[str, Any]) -> float:
     (seed,) = seeds
     env = make_env(**run_env_args(cfg, policy=False))  # the rule acts on the plain env
     try:
-        rule, total = rule_for(env), 0.0
+        rule, total = rule_for(env, cfg.get("residual_rule")), 0.0  # the rule the run corrected
         episodes = int(cfg["eval_episodes"])
         for i in range(episodes):
             first = int(seed) if i == 0 else None

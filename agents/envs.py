@@ -17,6 +17,7 @@ import multiprocessing
 import os
 import signal
 import threading
+import warnings
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
@@ -98,6 +99,7 @@ def make_env(
     worker_threads: int = 1,
     residual_scale: ResidualScale | None = None,
     frame_stack: int = 1,
+    residual_rule: dict[str, Any] | None = None,
 ) -> gym.Env:
     """One environment, built with :func:`gymnasium.make`.
 
@@ -118,6 +120,9 @@ def make_env(
         (:class:`gymnasium.wrappers.FrameStackObservation`, the reset observation repeated before
         the first step): a memory of ``frame_stack - 1`` steps, e.g. to infer the tag's hidden load
         from the change of its store. 1 (default): the current observation only.
+    :param residual_rule: the rule a residual policy corrects, as :meth:`settings` of a rule in
+        :mod:`agents.rules` gives it (a run's ``run_config.json`` records it); None: the task's
+        default rule.
     :return: the environment (wrapped by Gymnasium's TimeLimit and checkers).
     :raises ValueError: on an unknown env id or an argument the env rejects (its message names it).
     """
@@ -150,16 +155,23 @@ def make_env(
         raise ValueError(f"cannot make {env_id} with {kwargs}: {_one_line(exc)}") from exc
     except gym.error.Error as exc:  # e.g. a render mode the env does not have
         raise ValueError(f"cannot make {env_id} with {kwargs}: {_one_line(exc)}") from exc
-    return _wrap(env, residual_scale, frame_stack)
+    return _wrap(env, residual_scale, frame_stack, residual_rule)
 
 
 def run_env_args(cfg: dict[str, Any], policy: bool = True) -> dict[str, Any]:
     """The :func:`make_env` arguments of the env a ``train.py`` run trained on, from its
     ``run_config.json`` (:func:`agents.checkpoints.load_run_config`): the env id, task, env kwargs and
-    episode length, and with ``policy`` the run's residual scale and frame stack (the agent's view;
-    without it the plain env, as a baseline or a rule acts on)."""
+    episode length, and with ``policy`` the run's residual scale, rule and frame stack (the agent's
+    view; without it the plain env, as a baseline or a rule acts on). A residual run that records
+    no rule (trained before ``train.py`` recorded it) gets the task's current rule, with a warning:
+    a rule's defaults may have changed since."""
     from piezotail_env.tasks import DEFAULT_TASK
 
+    if policy and cfg.get("residual_scale") is not None and cfg.get("residual_rule") is None:
+        warnings.warn("the run records no residual_rule (trained before train.py recorded the rule "
+                      "a residual policy corrects): its residual acts on the task's current rule, whose "
+                      "settings may differ from those it was trained on (agents/rules.py, CHANGELOG)",
+                      stacklevel=2)  # fmt: skip
     return {
         "env_id": cfg.get("env_id") or DEFAULT_ENV_ID,
         "task": cfg.get("task") or DEFAULT_TASK,
@@ -167,16 +179,18 @@ def run_env_args(cfg: dict[str, Any], policy: bool = True) -> dict[str, Any]:
         "max_episode_steps": cfg.get("max_episode_steps"),
         "residual_scale": cfg.get("residual_scale") if policy else None,
         "frame_stack": cfg.get("frame_stack", 1) if policy else 1,
+        "residual_rule": cfg.get("residual_rule") if policy else None,
     }
 
 
-def _wrap(env: gym.Env, residual_scale: ResidualScale | None, frame_stack: int) -> gym.Env:
+def _wrap(env: gym.Env, residual_scale: ResidualScale | None, frame_stack: int,
+          residual_rule: dict[str, Any] | None = None) -> gym.Env:  # fmt: skip
     """The agent's view of ``env``: a residual on the task's rule, then the frame stack."""
     from agents.residual import ResidualRuleWrapper
 
     try:
         if residual_scale is not None:
-            env = ResidualRuleWrapper(env, residual_scale)
+            env = ResidualRuleWrapper(env, residual_scale, residual_rule)
     except ValueError:
         env.close()
         raise
@@ -219,6 +233,7 @@ def make_vec_env(
     monitor_dir: str | None = None,
     residual_scale: ResidualScale | None = None,
     frame_stack: int = 1,
+    residual_rule: dict[str, Any] | None = None,
 ):
     """``n_envs`` monitored copies of :func:`make_env` in an SB3 VecEnv (no normalisation).
 
@@ -232,6 +247,7 @@ def make_vec_env(
     :param monitor_dir: folder for the Monitor CSVs (``<rank>.monitor.csv``), or None.
     :param residual_scale: see :func:`make_env`.
     :param frame_stack: see :func:`make_env`.
+    :param residual_rule: see :func:`make_env`.
     :return: the VecEnv.
     """
     from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
@@ -243,7 +259,7 @@ def make_vec_env(
         raise ValueError(f"vec_env must be 'subproc' or 'dummy', got {vec_env!r}")
     kwargs = {"env_id": env_id, "task": task, "env_kwargs": env_kwargs,
               "max_episode_steps": max_episode_steps, "residual_scale": residual_scale,
-              "frame_stack": frame_stack}  # fmt: skip
+              "frame_stack": frame_stack, "residual_rule": residual_rule}  # fmt: skip
     # fail fast here (a clear ValueError) rather than inside a worker
     make_env(**kwargs).close()
     if vec_env == "subproc":

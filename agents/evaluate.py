@@ -705,6 +705,9 @@ def _run(args: argparse.Namespace) -> int:  # noqa: C901 - checks first, then th
     env_args.update(env_id=args.env_id or env_args["env_id"], task=args.task or env_args["task"],
                     env_kwargs=deep_merge(env_args["env_kwargs"], parse_kv_pairs(args.env_kwargs)),
                     max_episode_steps=args.max_episode_steps or env_args["max_episode_steps"])  # fmt: skip
+    own_task = env_args["task"] == cfg.get("task")
+    if not own_task:  # evaluated on another task (--allow-task-mismatch): that task's own rule
+        env_args["residual_rule"] = None
     env = _make_env_checked(env_args)
     extra: dict[str, Any] = {}
     try:
@@ -724,7 +727,8 @@ def _run(args: argparse.Namespace) -> int:  # noqa: C901 - checks first, then th
         if args.baseline == "random":
             policy, name = RandomPolicy(int(np.prod(env.action_space.shape)), seed=args.seed), "random"
         elif args.baseline == "rule":
-            policy = rule_for(env)
+            # a residual run's own rule, if it records one
+            policy = rule_for(env, cfg.get("residual_rule") if own_task else None)
             name = f"rule {type(policy).__name__}"
         elif args.baseline == "constant":
             if args.command is not None:

@@ -112,16 +112,20 @@ class ResidualRuleWrapper(gym.Wrapper):
     :param env: a PiezoTail-v0 env (wrapped or not) whose task has a rule.
     :param residual_scale: the action's weight against the rule's: a number in (0, 2], or one per
         action entry (θ0, f, R) in [0, 2] (:func:`check_residual_scale`).
-    :raises ValueError: for a bad scale, or a task without a rule (naming the tasks that have one).
+    :param rule_settings: the rule corrected, as a rule's ``settings()`` gives it
+        (:func:`agents.rules.rule_for`); None: the task's default rule.
+    :raises ValueError: for a bad scale, a task without a rule (naming the tasks that have one) or
+        settings that are not its rule's.
     """
 
-    def __init__(self, env: gym.Env, residual_scale: ResidualScale | Sequence[float]) -> None:
+    def __init__(self, env: gym.Env, residual_scale: ResidualScale | Sequence[float],
+                 rule_settings: dict[str, Any] | None = None) -> None:  # fmt: skip
         if residual_scale is None:
             raise ValueError(f"residual_scale must be a number in (0, {MAX_RESIDUAL_SCALE:g}], got None")
         super().__init__(env)
         self.residual_scale = check_residual_scale(residual_scale)
         self._scale = np.asarray(self.residual_scale, dtype=np.float64)
-        self.rule = rule_for(env)
+        self.rule = rule_for(env, rule_settings)
         inner = env.observation_space
         n_act = int(np.prod(env.action_space.shape))
         self.observation_space = gym.spaces.Box(

@@ -12,17 +12,20 @@ the one setting chosen on episodes, comes from a sweep on others).
 * :class:`TagRule` (``tag``): a gait chosen by the state of charge.
 * :class:`CruiseRule` (``cruise``): feedforward of the drag at the target speed plus proportional
   feedback on the speed error.
-* :func:`rule_for`: the rule of a task by name.
+* :func:`rule_for`: the rule of a task by name, its defaults or recorded settings;
+  :func:`rule_settings`: a task's default rule as settings.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
 from piezotail_env.tasks import OBSERVED_SPEED_SCALE_M_S
 
 __all__ = ["RULES", "THRUST_13HZ_1DEG_N", "THRUST_13HZ_N", "CruiseRule", "PriceRule", "TagRule",
-           "TrackingRule", "amplitude_for_thrust", "rule_for", "tag_gait"]  # fmt: skip
+           "TrackingRule", "amplitude_for_thrust", "rule_for", "rule_settings", "tag_gait"]  # fmt: skip
 
 #: Observation indices the rules read (the env docstring's table).
 _OBS_THRUST = 5
@@ -48,6 +51,10 @@ class PriceRule:
 
     def __init__(self, env) -> None:
         self.env = env.unwrapped
+
+    def settings(self) -> dict[str, Any]:
+        """The rule and its parameters (JSON), as :func:`rule_for` takes them back."""
+        return {"rule": type(self).__name__}
 
     def reset(self, seed: int) -> None:
         """Nothing to reset (the rule has no state of its own)."""
@@ -124,9 +131,15 @@ class TrackingRule:
         self.frequency_hz = float(frequency_hz)
         self.feedforward = bool(feedforward)
         self.lead = float(lead)
-        self.table = tuple(table)
+        self.table = tuple((float(a), float(t)) for a, t in table)
         self.integral_deg = 0.0
         self.reset(0)
+
+    def settings(self) -> dict[str, Any]:
+        """The rule and its parameters (JSON), as :func:`rule_for` takes them back."""
+        return {"rule": type(self).__name__, "gain_deg": self.gain_deg, "frequency_hz": self.frequency_hz,
+                "feedforward": self.feedforward, "lead": self.lead,
+                "table": [list(row) for row in self.table]}  # fmt: skip
 
     def reset(self, seed: int) -> None:
         """Clear the integral (the rule is deterministic); without feedforward it starts at the
@@ -184,6 +197,10 @@ class TagRule:
             raise ValueError(f"soc_low must be in (0, soc_full = {soc_full}], got {soc_low!r}")
         self.soc_full, self.soc_low = float(soc_full), float(soc_low)
 
+    def settings(self) -> dict[str, Any]:
+        """The rule and its parameters (JSON), as :func:`rule_for` takes them back."""
+        return {"rule": type(self).__name__, "soc_full": self.soc_full, "soc_low": self.soc_low}
+
     def reset(self, seed: int) -> None:
         """Nothing to reset (the rule has no state of its own)."""
 
@@ -214,6 +231,10 @@ class CruiseRule:
         self.gain_deg = float(gain_deg)
         self.frequency_hz = float(frequency_hz)
 
+    def settings(self) -> dict[str, Any]:
+        """The rule and its parameters (JSON), as :func:`rule_for` takes them back."""
+        return {"rule": type(self).__name__, "gain_deg": self.gain_deg, "frequency_hz": self.frequency_hz}
+
     def reset(self, seed: int) -> None:
         """Nothing to reset (the rule has no state of its own)."""
 
@@ -237,13 +258,45 @@ class CruiseRule:
 RULES = {"tradeoff": PriceRule, "thrust_tracking": TrackingRule, "tag": TagRule, "cruise": CruiseRule}
 
 
-def rule_for(env):
-    """The hand-written rule of ``env``'s task.
+def rule_settings(task: str) -> dict[str, Any]:
+    """The settings of ``task``'s default rule (its :meth:`settings`, from the constructor's
+    defaults: no env needed).
 
-    :raises ValueError: for a task without one, naming the tasks that have one.
+    :raises ValueError: for a task without a rule.
+    """
+    import inspect
+
+    if task not in RULES:
+        raise ValueError(f"the task {task!r} has no hand-written rule (the rules: {sorted(RULES)})")
+    cls = RULES[task]
+    params = list(inspect.signature(cls.__init__).parameters.values())[2:]  # after self, env
+    out: dict[str, Any] = {"rule": cls.__name__}
+    for p in params:
+        value = p.default
+        out[p.name] = [list(row) for row in value] if p.name == "table" else value
+    return out
+
+
+def rule_for(env, settings: dict[str, Any] | None = None):
+    """The hand-written rule of ``env``'s task: its default, or the one ``settings`` describe (a
+    rule's :meth:`settings`, as a residual run's ``run_config.json`` records the rule it was trained
+    on, so that a later change of a rule's defaults does not change the policy).
+
+    :raises ValueError: for a task without a rule (naming the tasks that have one), or settings of
+        another task's rule or with a parameter the rule does not take or rejects.
     """
     task = env.unwrapped.task.name
     if task not in RULES:
         raise ValueError(f"the task {task!r} has no hand-written rule (the rules: {sorted(RULES)}); "
                          "its best policy is a constant command (agents.baselines.grid_search)")  # fmt: skip
-    return RULES[task](env)
+    cls = RULES[task]
+    if settings is None:
+        return cls(env)
+    params = dict(settings)
+    name = params.pop("rule", None)
+    if name != cls.__name__:
+        raise ValueError(f"rule settings {settings!r} are not of {task!r}'s rule {cls.__name__}")
+    try:
+        return cls(env, **params)
+    except TypeError as exc:
+        raise ValueError(f"rule settings {settings!r} do not fit {cls.__name__}: {exc}") from None

@@ -64,7 +64,7 @@ from agents.cli_utils import (
 from agents.envs import DEFAULT_ENV_ID, MAX_FRAME_STACK
 from agents.hyperparams import check_rollout, hyperparams_for, split_hyperparams
 from agents.residual import ResidualScale, check_residual_scale, parse_residual_scale
-from agents.rules import RULES
+from agents.rules import RULES, rule_settings
 from piezotail_env.tasks import DEFAULT_TASK, TASKS, task_class
 
 __all__ = ["TrainSettings", "build_parser", "main", "preflight", "resolve_settings", "train"]
@@ -94,6 +94,9 @@ class TrainSettings:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     max_episode_steps: int | None = None
     residual_scale: ResidualScale | None = None
+    #: the rule a residual policy corrects (:func:`agents.rules.rule_settings`), recorded in
+    #: run_config.json so that the policy keeps its rule when a rule's defaults change
+    residual_rule: dict[str, Any] | None = None
     frame_stack: int = 1
     hyperparams: dict[str, Any] = field(default_factory=dict)
     hyperparam_overrides: dict[str, Any] = field(default_factory=dict)
@@ -120,7 +123,7 @@ class TrainSettings:
         agent's view: its residual scale and frame stack)."""
         return {"env_id": self.env_id, "task": self.task, "env_kwargs": self.env_kwargs,
                 "max_episode_steps": self.max_episode_steps, "residual_scale": self.residual_scale,
-                "frame_stack": self.frame_stack}  # fmt: skip
+                "frame_stack": self.frame_stack, "residual_rule": self.residual_rule}  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -438,10 +441,18 @@ def resolve_settings(args: argparse.Namespace) -> TrainSettings:  # noqa: C901 -
         residual = _kept_on_resume("--residual-scale", args.residual_scale, residual,
                                    check_residual_scale(saved.get("residual_scale")))  # fmt: skip
         frames = _kept_on_resume("--frame-stack", args.frame_stack, frames, saved.get("frame_stack", 1))
+    # a new run records the task's rule as it is now; a resumed one keeps the rule it was trained on
+    if residual is None:
+        rule = None
+    elif resume is not None:
+        rule = saved.get("residual_rule")
+    else:
+        rule = rule_settings(task)
     return TrainSettings(
         task=task, timesteps=args.timesteps, n_envs=n_envs, seed=seed, out=out, algo=algo,
         env_id=args.env_id or saved.get("env_id", DEFAULT_ENV_ID), env_kwargs=env_kwargs,
-        max_episode_steps=max_steps, residual_scale=residual, frame_stack=frames, hyperparams=hyperparams,
+        max_episode_steps=max_steps, residual_scale=residual, residual_rule=rule, frame_stack=frames,
+        hyperparams=hyperparams,
         hyperparam_overrides=hp_overrides,
         vec_env=vec_env, eval_freq=_setting(args.eval_freq, saved, "eval_freq", 10_000),
         eval_episodes=_setting(args.eval_episodes, saved, "eval_episodes", 5),
@@ -546,7 +557,8 @@ def _write_run_config(s: TrainSettings, sessions: list[dict], num_timesteps: int
     cfg = {
         "task": s.task, "algo": s.algo, "env_id": s.env_id, "env_kwargs": s.env_kwargs,
         "max_episode_steps": s.max_episode_steps, "residual_scale": s.residual_scale,
-        "frame_stack": s.frame_stack, "hyperparams": s.hyperparams, "seed": sessions[0]["seed"],
+        "residual_rule": s.residual_rule, "frame_stack": s.frame_stack, "hyperparams": s.hyperparams,
+        "seed": sessions[0]["seed"],
         "n_envs": s.n_envs, "vec_env": s.vec_env, "eval_freq": s.eval_freq, "eval_episodes": s.eval_episodes,
         "checkpoint_freq": s.checkpoint_freq, "num_timesteps": num_timesteps, "status": status,
         "checkpoint_format": CHECKPOINT_FORMAT, "sessions": sessions, "versions": _versions(),

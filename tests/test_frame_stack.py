@@ -111,15 +111,17 @@ def test_frame_stack_runs_train_resume_and_evaluate_through_their_run_config(tmp
 
 
 def test_a_run_config_gives_the_policy_its_view_and_a_rule_the_plain_env():
+    rule = {"rule": "TagRule", "soc_full": 0.9, "soc_low": 0.3}
     cfg = {"env_id": "PiezoTail-v0", "task": "tag", "env_kwargs": {"fidelity": "fast"},
-           "max_episode_steps": 8, "residual_scale": [0.3, 0.0, 0.0], "frame_stack": 2}  # fmt: skip
+           "max_episode_steps": 8, "residual_scale": [0.3, 0.0, 0.0], "frame_stack": 2,
+           "residual_rule": rule}  # fmt: skip
     policy, plain = run_env_args(cfg), run_env_args(cfg, policy=False)
-    assert policy == {**cfg, "residual_scale": [0.3, 0.0, 0.0], "frame_stack": 2}
-    assert plain == {**cfg, "residual_scale": None, "frame_stack": 1}
+    assert policy == {**cfg, "residual_scale": [0.3, 0.0, 0.0], "frame_stack": 2, "residual_rule": rule}
+    assert plain == {**cfg, "residual_scale": None, "frame_stack": 1, "residual_rule": None}
     # a run written before these keys existed: the env's defaults
     assert run_env_args({"task": "tag"}) == {"env_id": "PiezoTail-v0", "task": "tag", "env_kwargs": {},
                                                "max_episode_steps": None, "residual_scale": None,
-                                               "frame_stack": 1}  # fmt: skip
+                                               "frame_stack": 1, "residual_rule": None}  # fmt: skip
 
 
 def test_bad_frame_stack_on_the_command_line_exits_with_a_message(tmp_path, capsys):

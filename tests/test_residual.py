@@ -11,9 +11,10 @@ from test_agents import EPISODE, TINY_HP, TINY_OFF_POLICY_HP, tiny_env, train_ar
 
 from agents import evaluate as ev
 from agents import train as tr
+from agents.envs import run_env_args
 from agents.residual import ResidualRuleWrapper, check_residual_scale, format_residual_scale
 from agents.rollout import run_episode
-from agents.rules import rule_for
+from agents.rules import THRUST_13HZ_N, rule_for, rule_settings
 
 
 class ZeroPolicy:
@@ -34,6 +35,29 @@ def test_a_zero_residual_is_the_rule_step_for_step(task):
     assert by_zero.rewards == by_rule.rewards  # bit for bit: the same commands, the same physics
     for a, b in zip(by_rule.steps, by_zero.steps, strict=True):
         assert a["pitch_amplitude_deg"] == b["pitch_amplitude_deg"] and a["frequency_hz"] == b["frequency_hz"]
+
+
+def test_a_residual_acts_on_the_rule_its_run_recorded_not_on_the_current_default():
+    # the tracking rule before its 1 deg table and lead: a policy trained on it keeps it
+    earlier = {"rule": "TrackingRule", "gain_deg": 0.0, "frequency_hz": 13.0, "feedforward": True,
+               "lead": 0.0, "table": [list(row) for row in THRUST_13HZ_N]}  # fmt: skip
+    plain = tiny_env(task="thrust_tracking")
+    residual = tiny_env(task="thrust_tracking", residual_scale=0.3, residual_rule=earlier)
+    try:
+        by_earlier = run_episode(plain, rule_for(plain, earlier), seed=11)
+        by_default = run_episode(plain, rule_for(plain), seed=11)
+        by_zero = run_episode(residual, ZeroPolicy(), seed=11)
+    finally:
+        plain.close()
+        residual.close()
+    assert by_zero.rewards == by_earlier.rewards
+    assert by_default.rewards != by_earlier.rewards
+    # a run's config carries its rule to the policy's env; one that records none warns
+    cfg = {"task": "thrust_tracking", "residual_scale": 0.3, "residual_rule": earlier}
+    assert run_env_args(cfg)["residual_rule"] == earlier
+    assert run_env_args(cfg, policy=False)["residual_rule"] is None
+    with pytest.warns(UserWarning, match="records no residual_rule"):
+        assert run_env_args({"task": "thrust_tracking", "residual_scale": 0.3})["residual_rule"] is None
 
 
 def test_the_residual_moves_the_command_by_its_scale_and_is_clipped():
@@ -130,9 +154,11 @@ def test_residual_runs_train_resume_and_evaluate_through_their_run_config(tmp_pa
     assert tr.main(argv) == 0
     cfg = json.loads((out / "run_config.json").read_text())
     assert cfg["residual_scale"] == 0.3
-    # resume keeps it; another scale is refused (it changes the policy's inputs)
+    assert cfg["residual_rule"] == rule_settings("tag")  # the rule it corrects, as it is now
+    # resume keeps both; another scale is refused (it changes the policy's inputs)
     assert tr.main(["--resume", str(out), "--timesteps", "32", "--no-progress-bar", "--verbose", "0"]) == 0
-    assert json.loads((out / "run_config.json").read_text())["residual_scale"] == 0.3
+    cfg = json.loads((out / "run_config.json").read_text())
+    assert cfg["residual_scale"] == 0.3 and cfg["residual_rule"] == rule_settings("tag")
     with pytest.raises(SystemExit):
         tr.main(["--resume", str(out), "--residual-scale", "0.5", "--timesteps", "8", "--verbose", "0"])
     assert "--residual-scale 0.5 differs" in capsys.readouterr().err

@@ -1,5 +1,7 @@
 """The hand-written rules: what they command from what they observe, and that they run."""
 
+import json
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -14,6 +16,7 @@ from agents.rules import (
     TrackingRule,
     amplitude_for_thrust,
     rule_for,
+    rule_settings,
 )
 
 SMALL = {"config": {"n_chordwise": 4, "n_spanwise": 4, "n_elements": 4}, "steps_per_cycle": 16,
@@ -139,3 +142,24 @@ def test_every_task_has_a_rule_that_runs_an_episode():
             obs, r, term, trunc, info = env.step(rule.predict(obs))
             assert np.isfinite(r) and not info["solver_failed"]
     assert set(RULES) == set(piezotail_env.tasks.TASKS)
+
+
+@pytest.mark.parametrize("task", sorted(RULES))
+def test_a_rules_settings_are_its_defaults_and_rebuild_it(task):
+    env = gym.make("PiezoTail-v0", task=task, **SMALL)
+    settings = rule_for(env).settings()
+    assert settings == rule_settings(task)  # the defaults, read without an env
+    stored = json.loads(json.dumps(settings))  # as run_config.json keeps them
+    assert rule_for(env, stored).settings() == settings
+
+
+def test_rule_settings_of_another_rule_or_with_bad_parameters_are_refused():
+    env = gym.make("PiezoTail-v0", task="thrust_tracking", **SMALL)
+    with pytest.raises(ValueError, match="TrackingRule"):
+        rule_for(env, {"rule": "TagRule", "soc_full": 0.9, "soc_low": 0.3})
+    with pytest.raises(ValueError, match="do not fit TrackingRule"):
+        rule_for(env, {"rule": "TrackingRule", "gains": 1.0})
+    with pytest.raises(ValueError, match="lead must be in"):
+        rule_for(env, {"rule": "TrackingRule", "lead": 5.0})
+    with pytest.raises(ValueError, match="no hand-written rule"):
+        rule_settings("nonexistent")
