@@ -265,16 +265,14 @@ def rule_settings(task: str) -> dict[str, Any]:
     :raises ValueError: for a task without a rule.
     """
     import inspect
+    import json
 
     if task not in RULES:
         raise ValueError(f"the task {task!r} has no hand-written rule (the rules: {sorted(RULES)})")
     cls = RULES[task]
     params = list(inspect.signature(cls.__init__).parameters.values())[2:]  # after self, env
-    out: dict[str, Any] = {"rule": cls.__name__}
-    for p in params:
-        value = p.default
-        out[p.name] = [list(row) for row in value] if p.name == "table" else value
-    return out
+    # as JSON keeps them (tuples become lists), the form settings() returns and run_config.json holds
+    return json.loads(json.dumps({"rule": cls.__name__, **{p.name: p.default for p in params}}))
 
 
 def rule_for(env, settings: dict[str, Any] | None = None):

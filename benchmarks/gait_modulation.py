@@ -99,11 +99,30 @@ def hull_value(hull: np.ndarray, x: float) -> float:
     return float(np.interp(x, hull[:, 0], hull[:, 1]))
 
 
+GAIT_KEYS = ("pitch_amplitude_a_deg", "frequency_a_hz", "pitch_amplitude_b_deg", "frequency_b_hz")
+
+
+def _gait_columns(a: tuple[float, float], b: tuple[float, float] | None = None) -> dict[str, float | str]:
+    """A row's gaits A and B (B empty for a steady gait)."""
+    return dict(zip(GAIT_KEYS, (*a, *(b if b is not None else ("", ""))), strict=True))
+
+
+def _gaits(row: dict) -> tuple[tuple[float, float], tuple[float, float]]:
+    """(A, B) of a modulated gait's row, each (theta_0 deg, f Hz)."""
+    return ((row["pitch_amplitude_a_deg"], row["frequency_a_hz"]),
+            (row["pitch_amplitude_b_deg"], row["frequency_b_hz"]))  # fmt: skip
+
+
+def _label(row: dict) -> str:
+    a, b = _gaits(row)
+    return f"{row['pattern']}: {a[0]:g} deg {a[1]:g} Hz / {b[0]:g} deg {b[1]:g} Hz"
+
+
 def steady_gaits(env, progress: bool) -> list[dict]:
     out = []
     grid = list(itertools.product(AMPLITUDES_DEG, FREQUENCIES_HZ))
     for amp, f in tqdm(grid, desc="steady gaits", disable=not progress):
-        out.append({"pattern": "steady", "gait_a": f"{amp:g} deg {f:g} Hz", "gait_b": "",
+        out.append({"pattern": "steady", **_gait_columns((amp, f)),
                     **time_averages(env, [gait(amp, f)] * 8, 2)})  # fmt: skip
     return out
 
@@ -116,8 +135,7 @@ def modulated_gaits(env, count: int, rng: np.random.Generator, progress: bool) -
     for k, i in enumerate(tqdm(picks, desc="modulated gaits", disable=not progress)):
         (a, b), name = pairs[i], ("AB", "AAB")[k % 2]
         period = [gait(*(a, b)[j]) for j in PATTERNS[name]]
-        out.append({"pattern": name, "gait_a": f"{a[0]:g} deg {a[1]:g} Hz",
-                    "gait_b": f"{b[0]:g} deg {b[1]:g} Hz",
+        out.append({"pattern": name, **_gait_columns(a, b),
                     **time_averages(env, period * (12 // len(period)), 2 * len(period))})  # fmt: skip
     return out
 
@@ -130,9 +148,10 @@ def gains(steady: list[dict], modulated: list[dict]) -> None:
     power = lower_hull(np.column_stack([t, p]))
     net = lower_hull(np.column_stack([t, p - h]))
     harvest = lower_hull(np.column_stack([p, -h]))  # upper hull of the harvest against input power
-    by_label = {r["gait_a"]: r for r in steady}
+    by_gait = {_gaits(r)[0]: r for r in steady}
     for r in modulated:
-        mix = steady_mix(r["pattern"], by_label[r["gait_a"]], by_label[r["gait_b"]])
+        a, b = _gaits(r)
+        mix = steady_mix(r["pattern"], by_gait[a], by_gait[b])
         for k, v in transient_excess(r, mix).items():
             r[f"{k.rsplit('_', 1)[0]}_over_steady_mix_pct"] = v
         hp = hull_value(power, r["thrust_n"])
@@ -188,7 +207,7 @@ def summary(modulated: list[dict]) -> str:
         best = max((r for r in modulated if np.isfinite(r[key])), key=lambda r: r[key])
         lines.append(
             f"{what}: median {np.median(v):+.1f} %, 90th percentile {np.percentile(v, 90):+.1f} %, "
-            f"best {v.max():+.1f} % ({best['pattern']}: {best['gait_a']} / {best['gait_b']}); "
+            f"best {v.max():+.1f} % ({_label(best)}); "
             f"{int((v > 0).sum())} of {v.size} above the steady envelope"
         )
     for key, what in (("thrust_over_steady_mix_pct", "thrust"),
@@ -198,11 +217,6 @@ def summary(modulated: list[dict]) -> str:
         lines.append(f"{what} over the steady mix of the gaits (the transients' share): median "
                      f"{np.median(v):+.1f} %, range {v.min():+.1f} to {v.max():+.1f} %")  # fmt: skip
     return "\n".join(lines)
-
-
-def _gait_of(label: str) -> tuple[float, float]:
-    amp, _, f, _ = label.split()
-    return float(amp), float(f)
 
 
 def steady_mix(pattern: str, steady_a: dict, steady_b: dict) -> dict[str, float]:
@@ -223,18 +237,17 @@ def reference_check(steady: list[dict], modulated: list[dict], count: int, progr
     """The ``count`` modulations of largest input-power saving on the reference, with their two steady
     gaits: each fidelity's transient excess (the modulation over its own steady mix)."""
     env = make_env("reference")
-    by_label = {r["gait_a"]: r for r in steady}
+    by_gait = {_gaits(r)[0]: r for r in steady}
     top = sorted((r for r in modulated if np.isfinite(r["input_power_saving_pct"])),
                  key=lambda r: -r["input_power_saving_pct"])[:count]  # fmt: skip
     out = []
     for r in tqdm(top, desc="reference check", disable=not progress):
-        a, b = _gait_of(r["gait_a"]), _gait_of(r["gait_b"])
+        a, b = _gaits(r)
         period = [gait(*(a, b)[j]) for j in PATTERNS[r["pattern"]]]
         mod = time_averages(env, period * (12 // len(period)), 2 * len(period))
         sa, sb = time_averages(env, [gait(*a)] * 8, 2), time_averages(env, [gait(*b)] * 8, 2)
-        out.append({"pattern": r["pattern"], "gait_a": r["gait_a"], "gait_b": r["gait_b"],
-                    "accurate": transient_excess(r, steady_mix(r["pattern"], by_label[r["gait_a"]],
-                                                                by_label[r["gait_b"]])),
+        out.append({"label": _label(r),
+                    "accurate": transient_excess(r, steady_mix(r["pattern"], by_gait[a], by_gait[b])),
                     "reference": transient_excess(mod, steady_mix(r["pattern"], sa, sb))})  # fmt: skip
     return out
 
@@ -264,7 +277,7 @@ def main() -> None:
     modulated = modulated_gaits(env, args.modulations, np.random.default_rng(args.seed), progress)
     gains(steady, modulated)
     rows = steady + modulated
-    keys = ["pattern", "gait_a", "gait_b", "thrust_n", "input_power_w", "harvested_power_w", "duration_s",
+    keys = ["pattern", *GAIT_KEYS, "thrust_n", "input_power_w", "harvested_power_w", "duration_s",
             "input_power_saving_pct", "net_power_saving_pct", "harvest_gain_pct",
             "thrust_over_steady_mix_pct", "input_power_over_steady_mix_pct",
             "harvested_power_over_steady_mix_pct"]  # fmt: skip
@@ -280,7 +293,7 @@ def main() -> None:
         print(f"wrote {args.figure}")
     for c in reference_check(steady, modulated, args.reference_check, progress):
         acc, ref = c["accurate"], c["reference"]
-        print(f"{c['pattern']} {c['gait_a']} / {c['gait_b']}, over the steady mix of its gaits: "
+        print(f"{c['label']}, over the steady mix of its gaits: "
               f"accurate thrust {acc['thrust_n']:+.1f} %, P_in {acc['input_power_w']:+.1f} %, P_h "
               f"{acc['harvested_power_w']:+.1f} %; reference thrust {ref['thrust_n']:+.1f} %, P_in "
               f"{ref['input_power_w']:+.1f} %, P_h {ref['harvested_power_w']:+.1f} %")  # fmt: skip
